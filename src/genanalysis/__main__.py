@@ -1,0 +1,3 @@
+from genanalysis.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,340 @@
+"""Typed configuration: one dataclass per stage, presets ``tiny``/``cpu``/``paper``.
+
+Configs are saved as plain JSON (``WS/config.json``) and loaded through
+:func:`Config.from_dict`, which rejects unknown keys and wrong types with a
+:class:`~genanalysis.errors.ConfigError` naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from genanalysis.errors import ConfigError
+
+
+@dataclass
+class DataConfig:
+    """SDF sampling (DESIGN §4.1)."""
+
+    num_samples: int = 250_000
+    """SDF samples per shape (near-surface + uniform)."""
+    near_fraction: float = 47 / 50
+    """Fraction of samples near the surface; the rest is uniform in [-1, 1]^3."""
+    noise_variances: tuple[float, float] = (0.005, 0.0005)
+    """Variances of the Gaussian offsets of the near-surface samples (equal halves)."""
+    num_surface: int = 30_000
+    """Surface points (with normals) stored per shape."""
+    margin: float = 1.03
+    """Bounding-sphere radius after normalisation is 1/margin."""
+    pointcloud_k: int = 8
+    """Nearest points whose normals vote for the sign, for oriented point clouds."""
+    repair: bool = True
+    """Repair non-watertight meshes (else refuse them)."""
+    seed: int = 0
+
+
+@dataclass
+class ModelConfig:
+    """Decoder g(x, z) (DESIGN §4.2)."""
+
+    width: int = 192
+    depth: int = 5
+    latent_size: int = 64
+    skip_layer: int | None = None
+    """Layer whose input re-concatenates (x, z); None: the middle layer."""
+    softplus_beta: float = 100.0
+    init_radius: float = 0.5
+    """Geometric initialisation: g starts as the SDF of a sphere of this radius."""
+    weight_norm: bool = True
+
+
+@dataclass
+class RegularizerConfig:
+    """AAAP robust regulariser r(theta, z) in training (DESIGN §5.4)."""
+
+    enabled: bool = True
+    """False gives the 'NR' (no regulariser) ablation."""
+    weight: float = 1e-4
+    """lambda_d."""
+    every: int = 1
+    """Apply every N training steps."""
+    start_step: int = 0
+    """First step at which the regulariser is applied."""
+    num_latents: int = 1
+    """Latents per application."""
+    latent_source: Literal["normal", "interpolation"] = "normal"
+    """z ~ N(0, I) (paper) or on segments between training codes."""
+    num_points: int = 500
+    """Surface samples per latent."""
+    num_directions: int = 4
+    """Directions v in the unit ball per latent."""
+    k: int = 10
+    mu_r: float = 0.01
+    mu_s: float = 0.01
+    penalty: Literal["relative", "absolute"] = "relative"
+    model: Literal["aaap", "acap"] = "aaap"
+    alpha: float = 1.0
+
+
+@dataclass
+class TrainConfig:
+    """Auto-decoder training (DESIGN §4.3)."""
+
+    steps: int = 3000
+    shapes_per_batch: int = 16
+    samples_per_shape: int = 4096
+    """SDF samples drawn per shape per step."""
+    lr_net: float = 5e-4
+    lr_latent: float = 1e-3
+    lr_decay_every: int = 1000
+    lr_decay_factor: float = 0.5
+    kl_weight: float = 1e-5
+    loss: Literal["l2", "clamped_l1"] = "l2"
+    clamp: float = 0.1
+    latent_init_std: float = 0.01
+    checkpoint_every: int = 500
+    log_every: int = 10
+    seed: int = 0
+
+
+@dataclass
+class FitConfig:
+    """Latent fitting with frozen weights (DESIGN §4.4)."""
+
+    steps: int = 400
+    lr: float = 5e-3
+    samples_per_step: int = 8192
+    kl_weight: float = 1e-5
+    seed: int = 0
+
+
+@dataclass
+class TTOConfig:
+    """Test-time optimisation (DESIGN §5.5)."""
+
+    enabled: bool = True
+    steps: int = 200
+    lr: float = 1e-4
+    weight: float = 0.1
+    """mu: weight of the regulariser around each test code."""
+    weighting: bool = True
+    """False: w = 1 in the ball (the 'no weighting' ablation)."""
+    latents_per_step: int = 1
+
+
+@dataclass
+class ReconstructConfig:
+    """Marching cubes reconstruction (DESIGN §4.4)."""
+
+    resolution: int = 128
+    chunk: int = 65_536
+    """Grid points evaluated per decoder call."""
+    coarse_to_fine: bool = True
+    largest_component: bool = True
+
+
+@dataclass
+class AnalysisConfig:
+    """Stage II (DESIGN §6)."""
+
+    num_points: int = 2000
+    k: int = 10
+    num_fields: int = 20
+    generalized: bool = False
+    """Solve H v = lambda M^T M v instead of H v = lambda v."""
+
+
+@dataclass
+class MatchConfig:
+    """Stage III (DESIGN §7)."""
+
+    num_steps: int = 5
+    """K intermediate shapes."""
+    neighbours: int = 10
+    """Pairs: each shape's nearest neighbours in latent space."""
+    projection_tol: float = 1e-4
+
+
+@dataclass
+class SegmentConfig:
+    """Stage IV (DESIGN §8)."""
+
+    num_oversegments: int = 60
+    num_similar: int = 10
+    cross_weight: float = 2.0
+    num_parts: int | None = None
+    """None: chosen automatically."""
+    tangent_cue: bool = True
+    """False: the No-TanAnal ablation."""
+
+
+@dataclass
+class Config:
+    """Everything a workspace was made with."""
+
+    preset: str = "cpu"
+    device: str = "cpu"
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    regularizer: RegularizerConfig = field(default_factory=RegularizerConfig)
+    fit: FitConfig = field(default_factory=FitConfig)
+    tto: TTOConfig = field(default_factory=TTOConfig)
+    reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    match: MatchConfig = field(default_factory=MatchConfig)
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> "Config":
+        """Build a config from a (possibly partial) dict, starting from its preset.
+
+        Keys absent from ``data`` keep the preset's values. Raises ConfigError on an
+        unknown key or a value of the wrong type.
+        """
+        if not isinstance(data, dict):
+            raise ConfigError("a config must be a JSON object", source)
+        name = data.get("preset", "cpu")
+        base = preset(name) if name in PRESETS else None
+        if base is None:
+            raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})", source)
+        return _merge(base, data, source, "")
+
+    def validate(self) -> "Config":
+        _check_positive(self)
+        return self
+
+
+def _merge(obj: Any, data: dict[str, Any], source: str, prefix: str) -> Any:
+    hints = typing.get_type_hints(type(obj))
+    names = {f.name for f in dataclasses.fields(obj)}
+    changes: dict[str, Any] = {}
+    for key, value in data.items():
+        where = f"{prefix}{key}"
+        if key not in names:
+            raise ConfigError(f"unknown key {where!r}", source)
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where!r} must be an object", source)
+            changes[key] = _merge(current, value, source, where + ".")
+        else:
+            changes[key] = _coerce(value, hints[key], source, where)
+    return dataclasses.replace(obj, **changes)
+
+
+def _coerce(value: Any, hint: Any, source: str, where: str) -> Any:
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(value, inner[0], source, where)
+    if origin is Literal:
+        if value not in args:
+            raise ConfigError(f"{where!r} must be one of {list(args)}, got {value!r}", source)
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ConfigError(f"{where!r} must be a list of {len(args)} values", source)
+        return tuple(_coerce(v, a, source, where) for v, a in zip(value, args))
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where!r} must be true or false, got {value!r}", source)
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where!r} must be an integer, got {value!r}", source)
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where!r} must be a number, got {value!r}", source)
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where!r} must be a string, got {value!r}", source)
+        return value
+    return value
+
+
+def _check_positive(cfg: Config) -> None:
+    checks = {
+        "data.num_samples": cfg.data.num_samples,
+        "model.width": cfg.model.width,
+        "model.depth": cfg.model.depth,
+        "model.latent_size": cfg.model.latent_size,
+        "train.steps": cfg.train.steps,
+        "train.shapes_per_batch": cfg.train.shapes_per_batch,
+        "train.samples_per_shape": cfg.train.samples_per_shape,
+        "reconstruct.resolution": cfg.reconstruct.resolution,
+    }
+    for key, value in checks.items():
+        if value <= 0:
+            raise ConfigError(f"{key!r} must be positive, got {value!r}")
+    if cfg.model.depth < 2:
+        raise ConfigError(f"'model.depth' must be at least 2, got {cfg.model.depth}")
+
+
+def _tiny() -> Config:
+    return Config(
+        preset="tiny",
+        data=DataConfig(num_samples=20_000, num_surface=4000),
+        model=ModelConfig(width=32, depth=3, latent_size=16),
+        train=TrainConfig(steps=60, shapes_per_batch=4, samples_per_shape=1024, lr_net=1e-3,
+                          lr_latent=1e-2, lr_decay_every=50, checkpoint_every=20, log_every=5),
+        regularizer=RegularizerConfig(num_points=100, num_directions=2, every=5),
+        fit=FitConfig(steps=40, lr=1e-2, samples_per_step=2048),
+        tto=TTOConfig(steps=5),
+        reconstruct=ReconstructConfig(resolution=32, chunk=16_384),
+        analysis=AnalysisConfig(num_points=300, num_fields=8),
+        match=MatchConfig(num_steps=2, neighbours=3),
+        segment=SegmentConfig(num_oversegments=12, num_similar=3),
+    )
+
+
+def _cpu() -> Config:
+    return Config(preset="cpu")
+
+
+def _paper() -> Config:
+    return Config(
+        preset="paper",
+        data=DataConfig(),
+        model=ModelConfig(width=512, depth=8, latent_size=256, skip_layer=4),
+        train=TrainConfig(steps=200_000, shapes_per_batch=64, samples_per_shape=16_384,
+                          lr_net=1e-4, lr_latent=1e-3, lr_decay_every=50_000, checkpoint_every=5000),
+        regularizer=RegularizerConfig(num_points=2000, num_directions=8, mu_r=1.0, mu_s=1.0),
+        fit=FitConfig(steps=800),
+        reconstruct=ReconstructConfig(resolution=256),
+    )
+
+
+PRESETS = {"tiny": _tiny, "cpu": _cpu, "paper": _paper}
+
+
+def preset(name: str) -> Config:
+    """A fresh copy of the named preset."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})")
+    return PRESETS[name]()
+
+
+def load_config(path: str | Path) -> Config:
+    """Read a JSON config file (a partial one is completed from its preset)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError("config file not found", path) from None
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"not valid JSON ({err.msg} at line {err.lineno})", path) from None
+    return Config.from_dict(data, str(path)).validate()

@@ -1,0 +1,218 @@
+"""Every on-disk name of a workspace (DESIGN §3), and atomic writes.
+
+Stage entry points are the only code that reads or writes a workspace; they get
+their paths from :class:`Workspace` and write through the ``atomic_*`` helpers
+(temporary file in the same folder, then rename), so an interrupted stage never
+leaves a half-written output that a later run would take as complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from genanalysis.config import Config, load_config
+from genanalysis.errors import WorkspaceError
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def atomic_write_json(path: str | Path, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
+
+
+def atomic_save_npz(path: str | Path, **arrays: np.ndarray) -> None:
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+
+def atomic_save_npy(path: str | Path, array: np.ndarray) -> None:
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.save(f, array)
+
+
+def atomic_torch_save(path: str | Path, obj: Any) -> None:
+    import torch
+
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+def read_json(path: str | Path) -> Any:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise WorkspaceError("missing", path) from None
+    except json.JSONDecodeError as err:
+        raise WorkspaceError(f"not valid JSON ({err.msg})", path) from None
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Paths of one workspace folder."""
+
+    root: Path
+
+    def __init__(self, root: str | Path):
+        object.__setattr__(self, "root", Path(root))
+
+    # -- top-level files ---------------------------------------------------
+    @property
+    def config_json(self) -> Path:
+        return self.root / "config.json"
+
+    @property
+    def shapes_json(self) -> Path:
+        return self.root / "shapes.json"
+
+    @property
+    def metrics_json(self) -> Path:
+        return self.root / "metrics.json"
+
+    # -- per-shape outputs -------------------------------------------------
+    @property
+    def samples_dir(self) -> Path:
+        return self.root / "samples"
+
+    def samples(self, shape_id: str) -> Path:
+        return self.samples_dir / f"{shape_id}.npz"
+
+    @property
+    def checkpoints_dir(self) -> Path:
+        return self.root / "checkpoints"
+
+    def checkpoint(self, step: int) -> Path:
+        return self.checkpoints_dir / f"step_{step}.pt"
+
+    @property
+    def last_checkpoint(self) -> Path:
+        return self.checkpoints_dir / "last.pt"
+
+    @property
+    def latents_dir(self) -> Path:
+        return self.root / "latents"
+
+    def latent(self, shape_id: str) -> Path:
+        return self.latents_dir / f"{shape_id}.npy"
+
+    @property
+    def reconstructions_dir(self) -> Path:
+        return self.root / "reconstructions"
+
+    def reconstruction(self, shape_id: str) -> Path:
+        return self.reconstructions_dir / f"{shape_id}.ply"
+
+    def reconstruction_meta(self, shape_id: str) -> Path:
+        return self.reconstructions_dir / f"{shape_id}.json"
+
+    @property
+    def analysis_dir(self) -> Path:
+        return self.root / "analysis"
+
+    def analysis(self, shape_id: str) -> Path:
+        return self.analysis_dir / f"{shape_id}.npz"
+
+    @property
+    def matches_dir(self) -> Path:
+        return self.root / "matches"
+
+    def match(self, source_id: str, target_id: str) -> Path:
+        return self.matches_dir / f"{source_id}__{target_id}.npz"
+
+    @property
+    def segmentation_dir(self) -> Path:
+        return self.root / "segmentation"
+
+    @property
+    def logs_dir(self) -> Path:
+        return self.root / "logs"
+
+    # -- reading -----------------------------------------------------------
+    def require(self, path: Path, what: str, hint: str) -> Path:
+        """Return ``path`` or raise a WorkspaceError naming the missing stage output."""
+        if not path.exists():
+            raise WorkspaceError(f"no {what} (run `{hint}` first)", path)
+        return path
+
+    def read_config(self) -> Config:
+        self.require(self.config_json, "config", "genanalysis prepare")
+        return load_config(self.config_json)
+
+    def write_config(self, cfg: Config) -> None:
+        atomic_write_json(self.config_json, cfg.to_dict())
+
+    def read_shapes(self) -> list[dict[str, Any]]:
+        """Records of ``shapes.json``: id, source, format, category, split, center, scale, ..."""
+        self.require(self.shapes_json, "shape list", "genanalysis prepare")
+        data = read_json(self.shapes_json)
+        if not isinstance(data, list):
+            raise WorkspaceError("must hold a JSON list of shape records", self.shapes_json)
+        return data
+
+    def write_shapes(self, records: list[dict[str, Any]]) -> None:
+        atomic_write_json(self.shapes_json, records)
+
+    def update_metrics(self, entries: dict[str, Any]) -> dict[str, Any]:
+        """Merge ``entries`` (metric name -> {protocol, value, ...}) into metrics.json."""
+        current = read_json(self.metrics_json) if self.metrics_json.exists() else {}
+        current.update(entries)
+        atomic_write_json(self.metrics_json, current)
+        return current
+
+
+def parse_shard(text: str | None) -> tuple[int, int]:
+    """``"i/N"`` -> (i, N) with 0 <= i < N; None -> (0, 1)."""
+    if text is None:
+        return 0, 1
+    try:
+        i, n = (int(part) for part in text.split("/"))
+    except ValueError:
+        raise WorkspaceError(f"--shard must look like i/N, got {text!r}") from None
+    if n < 1 or not 0 <= i < n:
+        raise WorkspaceError(f"--shard {text}: need 0 <= i < N")
+    return i, n
+
+
+def shard_items(items: list[Any], shard: tuple[int, int]) -> list[Any]:
+    """The items of shard i of N (every N-th item starting at i)."""
+    i, n = shard
+    return items[i::n]
