@@ -1,0 +1,222 @@
+"""Command line: parses arguments and calls one stage function per command.
+
+Every handler imports its stage lazily (so ``genanalysis info`` does not import
+torch) and returns an exit code. A :class:`GenAnalysisError` becomes one line on
+stderr (``genanalysis: error: <file>: <problem>``) and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from genanalysis.errors import GenAnalysisError
+
+
+# --------------------------------------------------------------------- helpers
+def _resolve_config(args: argparse.Namespace, ws_path: str | Path | None):
+    """Config from --config FILE, else --preset NAME, else the workspace's, else 'cpu'."""
+    from genanalysis.config import load_config, preset
+    from genanalysis.workspace import Workspace
+
+    if getattr(args, "config", None):
+        cfg = load_config(args.config)
+    elif getattr(args, "preset", None):
+        cfg = preset(args.preset)
+    elif ws_path is not None and Workspace(ws_path).config_json.exists():
+        cfg = Workspace(ws_path).read_config()
+    else:
+        cfg = preset("cpu")
+    if getattr(args, "device", None):
+        cfg.device = args.device
+    return cfg.validate()
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--config", metavar="FILE", help="JSON config (partial configs are completed from their preset)")
+    g.add_argument("--preset", choices=["tiny", "cpu", "paper"], help="named preset")
+    p.add_argument("--device", help="torch device, e.g. cpu, cuda, cuda:1 (default: the config's)")
+
+
+def _add_shard_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--shard", metavar="i/N", help="process only shard i of N (for cluster job arrays)")
+    p.add_argument("--force", action="store_true", help="redo outputs that already exist")
+
+
+def _ids(text: str | None) -> list[str] | None:
+    return None if not text else [s for s in text.split(",") if s]
+
+
+# -------------------------------------------------------------------- commands
+def cmd_info(args: argparse.Namespace) -> int:
+    from genanalysis.io.info import format_summary, summarize
+
+    summary = summarize(args.path)
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def cmd_make_shapes(args: argparse.Namespace) -> int:
+    from genanalysis.procedural.make import make_shapes
+
+    manifest = make_shapes(args.family, args.count, args.seed, args.out)
+    print(f"wrote {len(manifest['shapes'])} {args.family} shapes to {args.out}")
+    return 0
+
+
+def cmd_prepare(args: argparse.Namespace) -> int:
+    from genanalysis.sdf.prepare import prepare_stage
+    from genanalysis.workspace import parse_shard
+
+    cfg = _resolve_config(args, args.workspace)
+    report = prepare_stage(args.data, args.workspace, cfg, shard=parse_shard(args.shard), force=args.force)
+    return 0 if not report.get("failed") else 1
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from genanalysis.model.train import train_stage
+
+    cfg = _resolve_config(args, args.workspace)
+    train_stage(args.workspace, cfg, max_steps=args.max_steps, resume=args.resume)
+    return 0
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from genanalysis.model.fit import fit_stage
+    from genanalysis.workspace import parse_shard
+
+    cfg = _resolve_config(args, args.workspace)
+    report = fit_stage(args.workspace, cfg, shape_ids=_ids(args.shapes), shard=parse_shard(args.shard), force=args.force)
+    return 0 if not report.get("failed") else 1
+
+
+def cmd_reconstruct(args: argparse.Namespace) -> int:
+    from genanalysis.model.reconstruct import reconstruct_stage
+    from genanalysis.workspace import parse_shard
+
+    cfg = _resolve_config(args, args.workspace)
+    if args.resolution:
+        cfg.reconstruct.resolution = args.resolution
+    report = reconstruct_stage(args.workspace, cfg, shape_ids=_ids(args.shapes), shard=parse_shard(args.shard),
+                               force=args.force)
+    return 0 if not report.get("failed") else 1
+
+
+def cmd_interpolate(args: argparse.Namespace) -> int:
+    from genanalysis.model.reconstruct import interpolate_stage
+
+    cfg = _resolve_config(args, args.workspace)
+    paths = interpolate_stage(args.workspace, cfg, args.source, args.target, steps=args.steps, out=args.out)
+    print(f"wrote {len(paths)} meshes to {Path(paths[0]).parent if paths else args.out}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from genanalysis.evaluation.stage import evaluate_stage
+
+    cfg = _resolve_config(args, args.workspace)
+    evaluate_stage(args.workspace, cfg, protocol=args.protocol, gt=args.gt)
+    return 0
+
+
+def cmd_tto(args: argparse.Namespace) -> int:
+    from genanalysis.aaap.tto import tto_stage
+
+    cfg = _resolve_config(args, args.workspace)
+    if args.no_weighting:
+        cfg.tto.weighting = False
+    tto_stage(args.workspace, cfg, shape_ids=_ids(args.shapes))
+    return 0
+
+
+# ---------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="genanalysis", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("info", help="detect the format of a file or dataset folder and summarise it")
+    p.add_argument("path")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("make-shapes", help="write a procedural shape family with exact ground truth")
+    p.add_argument("--family", required=True, choices=["chair", "table", "airplane", "lamp", "mug"])
+    p.add_argument("--count", type=int, default=16)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_make_shapes)
+
+    p = sub.add_parser("prepare", help="normalise shapes and sample SDF values into a workspace")
+    p.add_argument("data", help="dataset folder, file, or builtin:<family>[:<count>]")
+    p.add_argument("--workspace", required=True)
+    _add_config_args(p)
+    _add_shard_args(p)
+    p.set_defaults(func=cmd_prepare)
+
+    p = sub.add_parser("train", help="train the auto-decoder (Stage I)")
+    p.add_argument("--workspace", required=True)
+    _add_config_args(p)
+    p.add_argument("--max-steps", type=int, help="stop after this many steps in total")
+    p.add_argument("--resume", action="store_true", help="continue from WS/checkpoints/last.pt")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("fit", help="fit latent codes of shapes with the weights frozen")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--shapes", help="comma-separated ids (default: the test split)")
+    _add_config_args(p)
+    _add_shard_args(p)
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("reconstruct", help="marching-cubes meshes of g(., z) = 0")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--shapes", help="comma-separated ids (default: all with a code)")
+    p.add_argument("--resolution", type=int, help="grid resolution (default: the config's)")
+    _add_config_args(p)
+    _add_shard_args(p)
+    p.set_defaults(func=cmd_reconstruct)
+
+    p = sub.add_parser("interpolate", help="meshes along the segment between two shapes' codes")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--source", required=True)
+    p.add_argument("--target", required=True)
+    p.add_argument("--steps", type=int, default=5)
+    p.add_argument("--out", help="folder (default: WS/interpolations/<src>__<tgt>)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_interpolate)
+
+    p = sub.add_parser("evaluate", help="compute a metric and add it to WS/metrics.json")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--protocol", "--metric", dest="protocol", default="chamfer-l2",
+                   help="chamfer-l2 (alias: chamfer), ...")
+    p.add_argument("--gt", help="ground-truth folder where the protocol needs one")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("tto", help="test-time optimisation around the fitted test codes")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--shapes", help="comma-separated ids (default: the test split)")
+    p.add_argument("--no-weighting", action="store_true", help="ablation: w = 1 in the ball")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_tto)
+
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except GenAnalysisError as err:
+        print(f"genanalysis: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("genanalysis: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
