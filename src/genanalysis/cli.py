@@ -132,6 +132,15 @@ def cmd_tto(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from genanalysis.pipeline import run_pipeline, summarize_metrics
+
+    cfg = _resolve_config(args, args.workspace)
+    results = run_pipeline(args.data, args.workspace, cfg, force=args.force)
+    print(summarize_metrics(args.workspace))
+    return 1 if any(r.failed for r in results) else 0
+
+
 # ---------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="genanalysis", description=__doc__.splitlines()[0])
@@ -201,6 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-weighting", action="store_true", help="ablation: w = 1 in the ball")
     _add_config_args(p)
     p.set_defaults(func=cmd_tto)
+
+    p = sub.add_parser("run", help="all stages end to end, resuming whatever is already done")
+    p.add_argument("--data", required=True, help="dataset folder or builtin:<family>[:<count>]")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--force", action="store_true", help="redo every stage")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_run)
 
     return parser
 
