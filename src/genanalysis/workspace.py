@@ -162,9 +162,40 @@ class Workspace:
     def segmentation_dir(self) -> Path:
         return self.root / "segmentation"
 
+    def segmentation_labels(self, shape_id: str) -> Path:
+        """Part label per analysis sample, (n,) int."""
+        return self.segmentation_dir / "labels" / f"{shape_id}.npy"
+
+    @property
+    def segmentation_summary(self) -> Path:
+        return self.segmentation_dir / "summary.json"
+
+    @property
+    def interpolations_dir(self) -> Path:
+        return self.root / "interpolations"
+
+    @property
+    def interpolations_nr_dir(self) -> Path:
+        """Interpolations of a model trained without the regulariser (comparison)."""
+        return self.root / "interpolations_nr"
+
+    def interpolation_dir(self, source_id: str, target_id: str, nr: bool = False) -> Path:
+        """Folder of ``<k>.ply`` meshes along the code segment from source to target."""
+        base = self.interpolations_nr_dir if nr else self.interpolations_dir
+        return base / f"{source_id}__{target_id}"
+
     @property
     def logs_dir(self) -> Path:
         return self.root / "logs"
+
+    @property
+    def train_log(self) -> Path:
+        """CSV of training losses: step, data, kl, reg, total, lr."""
+        return self.logs_dir / "train.csv"
+
+    @property
+    def report_dir(self) -> Path:
+        return self.root / "report"
 
     # -- reading -----------------------------------------------------------
     def require(self, path: Path, what: str, hint: str) -> Path:
