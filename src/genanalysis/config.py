@@ -35,7 +35,15 @@ class DataConfig:
     """Nearest points whose normals vote for the sign, for oriented point clouds."""
     repair: bool = True
     """Repair non-watertight meshes (else refuse them)."""
+    max_ambiguous: float = 0.01
+    """Largest fraction of probe points with an indecisive winding number (|w| in (1/4, 3/4))
+    accepted for a mesh that is still open after repair."""
+    normal_k: int = 10
+    """Nearest points for PCA normals of point clouds without normals."""
+    test_count: int = 0
+    """Shapes (last in id order) put in the "test" split when the source has no official split."""
     seed: int = 0
+    """Seed of the per-shape sampling RNG (mixed with each shape id)."""
 
 
 @dataclass
