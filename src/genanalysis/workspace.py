@@ -116,6 +116,10 @@ class Workspace:
     def samples(self, shape_id: str) -> Path:
         return self.samples_dir / f"{shape_id}.npz"
 
+    def builtin_data(self, family: str) -> Path:
+        """Folder of the procedural shapes that ``prepare builtin:<family>`` writes."""
+        return self.root / "data" / family
+
     @property
     def checkpoints_dir(self) -> Path:
         return self.root / "checkpoints"
