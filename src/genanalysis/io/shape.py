@@ -25,7 +25,7 @@ class Shape:
         Per-point (or per-vertex) unit normals when the source has them.
     labels : (m,) or (n,) int64 or None
         Part labels per face (meshes) or per point (point clouds), as in the source
-        file (``label_base`` says whether 0- or 1-based).
+        file (``label_base`` says whether 0- or 1-based); -1 marks unlabelled.
     label_names : dict[int, str]
         Part id -> name where the source names parts.
     category : str or None
@@ -36,6 +36,8 @@ class Shape:
     extra : dict
         Source-specific data (PSB's several segmentations, BSRC regions, keypoints,
         procedural ground truth ...).
+    label_base : int or None
+        Smallest label id the source's numbering uses (0 or 1); None without labels.
     """
 
     id: str
@@ -48,6 +50,7 @@ class Shape:
     source: str = ""
     format: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    label_base: int | None = None
 
     @property
     def is_mesh(self) -> bool:
