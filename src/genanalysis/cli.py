@@ -72,7 +72,10 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     from genanalysis.workspace import parse_shard
 
     cfg = _resolve_config(args, args.workspace)
-    report = prepare_stage(args.data, args.workspace, cfg, shard=parse_shard(args.shard), force=args.force)
+    report = prepare_stage(args.data, args.workspace, cfg, shard=parse_shard(args.shard), force=args.force,
+                           test_count=args.test_count, workers=args.workers)
+    print(f"prepared {report['shapes']} shapes in {report['workspace']}: sampled {report['sampled']}, "
+          f"already done {report['skipped']}, other shards {report['checked']}, failed {len(report['failed'])}")
     return 0 if not report.get("failed") else 1
 
 
@@ -161,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("prepare", help="normalise shapes and sample SDF values into a workspace")
     p.add_argument("data", help="dataset folder, file, or builtin:<family>[:<count>]")
     p.add_argument("--workspace", required=True)
+    p.add_argument("--test-count", type=int, metavar="N",
+                   help="last N shapes (id order) form the test split, unless the source has official splits")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     _add_config_args(p)
     _add_shard_args(p)
     p.set_defaults(func=cmd_prepare)
