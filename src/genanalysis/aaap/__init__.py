@@ -1,0 +1,13 @@
+"""AAAP deformation model (DESIGN §5): energy, displacement operator, regulariser, TTO."""
+
+from genanalysis.aaap.energy import AAAPMatrices, aaap_energy, aaap_matrices, affine_basis
+from genanalysis.aaap.neighbors import Neighborhoods, knn_neighborhoods
+from genanalysis.aaap.operator import AAAPSolver, DisplacementOperator, aaap_operator, displacement_operator
+from genanalysis.aaap.surface import (farthest_point_sampling, marching_cubes_points, newton_project,
+                                      sdf_gradients)
+
+__all__ = [
+    "AAAPMatrices", "AAAPSolver", "DisplacementOperator", "Neighborhoods", "aaap_energy", "aaap_matrices",
+    "aaap_operator", "affine_basis", "displacement_operator", "farthest_point_sampling", "knn_neighborhoods",
+    "marching_cubes_points", "newton_project", "sdf_gradients",
+]
