@@ -144,6 +144,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 1 if any(r.failed for r in results) else 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from genanalysis.viz.report import report_stage
+
+    result = report_stage(args.workspace, out=args.out, compare=args.compare, shape=args.shape,
+                          sample=args.sample, max_shapes=args.max_shapes, size=args.size)
+    print(f"wrote {result.index} ({len(result.sections)} sections, {result.images} images, "
+          f"{len(result.notes)} notes)")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from genanalysis.viz.figures import render_stage
+
+    path = render_stage(args.workspace, args.shape, args.what, args.out, target=args.target,
+                        index=args.index, size=args.size)
+    print(f"wrote {path}")
+    return 0
+
+
 # ---------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="genanalysis", description=__doc__.splitlines()[0])
@@ -223,6 +242,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="redo every stage")
     _add_config_args(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("report", help="write a self-contained HTML report of a workspace (WS/report/)")
+    p.add_argument("workspace", metavar="WS")
+    p.add_argument("--out", metavar="DIR", help="report folder (default: WS/report)")
+    p.add_argument("--compare", metavar="WS_NR", help="workspace trained without the regulariser, to compare")
+    p.add_argument("--shape", help="shape of the vector-field section (default: the first analysed)")
+    p.add_argument("--sample", type=int, default=0, help="sample index i of the distance row D(i, .)")
+    p.add_argument("--max-shapes", type=int, default=48, help="shapes shown in the collection gallery")
+    p.add_argument("--size", type=int, default=240, help="picture side in pixels")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("render", help="one PNG of one shape's stage output")
+    p.add_argument("workspace", metavar="WS")
+    p.add_argument("--shape", required=True, metavar="ID")
+    p.add_argument("--what", required=True, choices=["labels", "weights", "field", "recon", "distance"])
+    p.add_argument("--out", required=True, metavar="FILE.png")
+    p.add_argument("--target", metavar="ID", help="match target for --what weights (default: the best)")
+    p.add_argument("--index", type=int, default=0, help="field index (field) or sample index (distance)")
+    p.add_argument("--size", type=int, default=320, help="picture side in pixels")
+    p.set_defaults(func=cmd_render)
 
     return parser
 
