@@ -47,6 +47,45 @@ class LabelTransferResult(NamedTuple):
     parts: np.ndarray
 
 
+def softmax_knn(query_points: np.ndarray, source_points: np.ndarray, k: int = 10, tau: float = 3.0,
+                source_weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The k nearest source points of each query point and their vote weights softmax(-tau d).
+
+    Parameters
+    ----------
+    query_points : (n, 3) float
+    source_points : (m, 3) float
+    k : int
+        Neighbours (at most m are used).
+    tau : float
+        Softmax temperature on Euclidean distances.
+    source_weights : (m,) float, optional
+        Multiplies each neighbour's softmax weight (the rows then need not sum to 1).
+
+    Returns
+    -------
+    index : (n, k') int64
+        Neighbour indices into ``source_points``, nearest first (k' = min(k, m)).
+    weight : (n, k') float64
+    """
+    query = as_points(query_points, "query_points")
+    src = as_points(source_points, "source_points")
+    if len(src) == 0:
+        raise InputError("source_points is empty: nothing to vote with")
+    if int(k) < 1 or not tau >= 0:
+        raise InputError(f"need k >= 1 and tau >= 0, got k={k}, tau={tau}")
+    w_src = None if source_weights is None else as_weights(source_weights, len(src), "source_weights")
+    k = min(int(k), len(src))
+    dist, idx = cKDTree(src).query(query, k=k)
+    dist, idx = dist.reshape(len(query), k), idx.reshape(len(query), k).astype(np.int64)
+    # softmax(-tau d) over the k neighbours, shifted by the nearest distance for stability
+    w = np.exp(-tau * (dist - dist[:, :1]))
+    w /= w.sum(axis=1, keepdims=True)
+    if w_src is not None:
+        w = w * w_src[idx]
+    return idx, w
+
+
 def knn_vote_labels(query_points: np.ndarray, source_points: np.ndarray, source_labels: np.ndarray,
                     k: int = 10, tau: float = 3.0, source_weights: np.ndarray | None = None) -> np.ndarray:
     """Label each query point by a softmax(-tau d) vote of its k nearest source points (PDC).
@@ -71,27 +110,15 @@ def knn_vote_labels(query_points: np.ndarray, source_points: np.ndarray, source_
     (n,) int64
         The label of highest summed weight; ties go to the smaller label.
     """
-    query = as_points(query_points, "query_points")
-    src = as_points(source_points, "source_points")
     labels = as_labels(source_labels, "source_labels")
-    if labels.size != len(src):
-        raise InputError(f"source_labels has {labels.size} entries but source_points has {len(src)}")
-    if len(src) == 0:
-        raise InputError("source_points is empty: nothing to vote with")
-    if int(k) < 1 or not tau >= 0:
-        raise InputError(f"need k >= 1 and tau >= 0, got k={k}, tau={tau}")
-    w_src = None if source_weights is None else as_weights(source_weights, len(src), "source_weights")
-    k = min(int(k), len(src))
-    dist, idx = cKDTree(src).query(query, k=k)
-    dist, idx = dist.reshape(len(query), k), idx.reshape(len(query), k)
-    # softmax(-tau d) over the k neighbours, shifted by the nearest distance for stability
-    w = np.exp(-tau * (dist - dist[:, :1]))
-    w /= w.sum(axis=1, keepdims=True)
-    if w_src is not None:
-        w = w * w_src[idx]
+    n_src = len(as_points(source_points, "source_points"))
+    if labels.size != n_src:
+        raise InputError(f"source_labels has {labels.size} entries but source_points has {n_src}")
+    idx, w = softmax_knn(query_points, source_points, k, tau, source_weights)
     classes, codes = np.unique(labels, return_inverse=True)
-    scores = np.zeros((len(query), len(classes)))
-    np.add.at(scores, (np.repeat(np.arange(len(query)), k), codes[idx].ravel()), w.ravel())
+    n, k = idx.shape
+    scores = np.zeros((n, len(classes)))
+    np.add.at(scores, (np.repeat(np.arange(n), k), codes[idx].ravel()), w.ravel())
     return classes[np.argmax(scores, axis=1)]
 
 
