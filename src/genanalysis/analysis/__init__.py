@@ -1,0 +1,14 @@
+"""Stage II: variation fields of the generator and distances between samples (DESIGN §6)."""
+
+from genanalysis.analysis.angle_distance import normal_angle_distance
+from genanalysis.analysis.distance import affine_fit_distance, field_weights, local_affine_fits
+from genanalysis.analysis.variation import VariationFields, variation_fields
+
+__all__ = [
+    "VariationFields",
+    "affine_fit_distance",
+    "field_weights",
+    "local_affine_fits",
+    "normal_angle_distance",
+    "variation_fields",
+]
