@@ -99,7 +99,12 @@ def _label_info(shape: Shape) -> dict[str, Any] | None:
     if shape.labels is None:
         return None
     labels = np.asarray(shape.labels)
-    kind = "face" if shape.is_mesh and len(labels) == len(shape.faces) else "point"
+    if shape.is_mesh and len(labels) == len(shape.faces):
+        kind = "face"
+    elif len(labels) == len(shape.points):
+        kind = "point"
+    else:
+        kind = "other"  # e.g. MeshCNN's per-edge labels
     return {"per": kind, "count": int(len(labels)), "values": sorted(int(v) for v in np.unique(labels)),
             "names": {str(k): v for k, v in shape.label_names.items()}}
 
