@@ -1,0 +1,137 @@
+"""Generic mesh and point-cloud files: OBJ, OFF, STL (trimesh) and PLY (plyfile).
+
+Vertex and face order are kept exactly as in the file (``process=False``), so
+per-face or per-vertex label files written for the original file stay aligned.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from genanalysis.errors import InputError
+from genanalysis.io._parse import check_faces, check_points, require_file, to_int_labels
+from genanalysis.io.shape import Shape
+
+#: file suffixes :func:`read_mesh` reads.
+MESH_SUFFIXES = (".obj", ".off", ".stl", ".ply")
+
+
+def read_mesh(path: str | Path, shape_id: str | None = None) -> Shape:
+    """Read a triangle mesh (or a PLY point cloud) with vertex/face order kept.
+
+    Parameters
+    ----------
+    path : ``.obj``, ``.off``, ``.stl`` or ``.ply`` file.
+    shape_id : id of the record (default: the file stem).
+
+    Returns
+    -------
+    Shape
+        ``points`` (n, 3) float64 vertices; ``faces`` (m, 3) int64 or None for a
+        PLY without faces; ``normals`` only where a PLY stores ``nx ny nz``;
+        ``labels`` from a PLY ``label`` property (per face if the faces have one,
+        else per vertex); ``extra["colors"]`` (n, 3) uint8 for coloured PLYs.
+    """
+    path = require_file(path, "mesh file")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(f"unknown mesh format {suffix or '(no suffix)'!r} (known: {' '.join(MESH_SUFFIXES)})", path)
+    if path.stat().st_size == 0:
+        raise InputError("empty mesh file", path)
+    if suffix == ".ply":
+        return _read_ply(path, shape_id or path.stem)
+    return _read_trimesh(path, shape_id or path.stem)
+
+
+def _read_trimesh(path: Path, shape_id: str) -> Shape:
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(path), file_type=path.suffix[1:].lower(), process=False,
+                            maintain_order=True, force="mesh")
+    except Exception as err:  # trimesh raises many types on malformed files
+        raise InputError(f"cannot parse {path.suffix[1:].upper()} file: {_short(err)}", path) from None
+    vertices = getattr(mesh, "vertices", None)
+    faces = getattr(mesh, "faces", None)
+    if vertices is None or len(vertices) == 0:
+        raise InputError("no vertices (empty or unparsable mesh file)", path)
+    points = check_points(np.array(vertices, dtype=np.float64), path, "vertex coordinates")
+    faces = check_faces(np.array(faces if faces is not None else np.zeros((0, 3)), dtype=np.int64), len(points), path)
+    if len(faces) == 0:
+        raise InputError("no faces", path)
+    return Shape(id=shape_id, points=points, faces=faces, source=str(path), format="mesh")
+
+
+def _read_ply(path: Path, shape_id: str) -> Shape:
+    from plyfile import PlyData
+
+    try:
+        ply = PlyData.read(str(path))
+    except Exception as err:  # plyfile raises PlyParseError, ValueError, struct errors ...
+        raise InputError(f"cannot parse PLY file: {_short(err)}", path) from None
+    names = [el.name for el in ply.elements]
+    if "vertex" not in names:
+        raise InputError("PLY file has no vertex element", path)
+    vert = ply["vertex"].data
+    props = vert.dtype.names or ()
+    if not {"x", "y", "z"} <= set(props):
+        raise InputError("PLY vertices lack x y z", path)
+    points = check_points(np.stack([vert["x"], vert["y"], vert["z"]], axis=1), path, "vertex coordinates")
+    normals = None
+    if {"nx", "ny", "nz"} <= set(props):
+        normals = check_points(np.stack([vert["nx"], vert["ny"], vert["nz"]], axis=1), path, "normals")
+    extra: dict = {}
+    if {"red", "green", "blue"} <= set(props):
+        extra["colors"] = np.stack([vert["red"], vert["green"], vert["blue"]], axis=1).astype(np.uint8)
+    labels = None
+    label_on = None
+    vlabel = _label_prop(props)
+    if vlabel:
+        labels, label_on = to_int_labels(vert[vlabel], path), "vertex"
+    faces = None
+    if "face" in names and len(ply["face"].data):
+        fdata = ply["face"].data
+        fprops = fdata.dtype.names or ()
+        key = "vertex_indices" if "vertex_indices" in fprops else "vertex_index" if "vertex_index" in fprops else None
+        if key is None:
+            raise InputError("PLY faces lack vertex_indices", path)
+        faces, face_of = _triangulate(fdata[key], path)
+        faces = check_faces(faces, len(points), path)
+        flabel = _label_prop(fprops)
+        if flabel:
+            labels, label_on = to_int_labels(np.asarray(fdata[flabel])[face_of], path), "face"
+        if len(face_of) != len(fdata):
+            extra["polygon_of_face"] = face_of
+    if label_on:
+        extra["label_on"] = label_on
+    return Shape(id=shape_id, points=points, faces=faces, normals=normals, labels=labels,
+                 source=str(path), format="mesh" if faces is not None else "pointcloud", extra=extra)
+
+
+def _label_prop(props) -> str | None:
+    for name in ("label", "labels", "segment", "part"):
+        if name in props:
+            return name
+    return None
+
+
+def _triangulate(polygons, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Fan-triangulate polygon index lists; returns (m, 3) faces and their polygon ids."""
+    lengths = np.array([len(p) for p in polygons])
+    if np.all(lengths == 3):
+        return np.stack(list(polygons)).astype(np.int64), np.arange(len(polygons))
+    if np.any(lengths < 3):
+        raise InputError("PLY face with fewer than 3 vertices", path)
+    tris, owner = [], []
+    for i, poly in enumerate(polygons):
+        for k in range(1, len(poly) - 1):
+            tris.append((poly[0], poly[k], poly[k + 1]))
+            owner.append(i)
+    return np.array(tris, dtype=np.int64), np.array(owner, dtype=np.int64)
+
+
+def _short(err: Exception) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return text[:160]
