@@ -75,8 +75,10 @@ class RegularizerConfig:
     """First step at which the regulariser is applied."""
     num_latents: int = 1
     """Latents per application."""
-    latent_source: Literal["normal", "interpolation"] = "normal"
-    """z ~ N(0, I) (paper) or on segments between training codes."""
+    latent_source: Literal["normal", "empirical", "interpolation"] = "interpolation"
+    """z ~ N(0, I) (paper), z ~ N(mean, diag var) of the current codes, or on segments
+    between two training codes (default: codes start at N(0, 0.01^2), so N(0, I) codes
+    are far outside the trained shapes, where seeds fail to project and r is 0)."""
     num_points: int = 500
     """Surface samples per latent."""
     num_directions: int = 4
@@ -87,6 +89,17 @@ class RegularizerConfig:
     penalty: Literal["relative", "absolute"] = "relative"
     model: Literal["aaap", "acap"] = "aaap"
     alpha: float = 1.0
+    """Exponent of the robust residual |A_i (p_i - p_j) - (d_i - d_j)|^alpha."""
+    max_angle: float = 60.0
+    """Neighbours whose normals differ by more than this (degrees) are dropped."""
+    subsample: Literal["random", "fps"] = "random"
+    """How num_points seeds are drawn from the nearest training shape's surface samples."""
+    newton_steps: int = 3
+    """Newton projection steps of the seeds onto g(., z) = 0."""
+    newton_max_step: float = 0.1
+    """Longest Newton step (normalised units)."""
+    projection_tol: float = 0.01
+    """Projected seeds with |g| above this are discarded."""
 
 
 @dataclass
