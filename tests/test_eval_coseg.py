@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation.coseg import coseg_daenet, coseg_vote
+from genanalysis.evaluation.coseg import category_mean, coseg_daenet, coseg_vote
 
 
 def _reference_vote_miou(pred, gt, n_parts):
@@ -178,3 +178,14 @@ def test_coseg_large_chairs_ground_truth_permuted(data_root):
     res = coseg_vote(pred, gt, parts=[1, 2, 3])
     n1, n2 = np.sum(gt[1] == 1), np.sum(gt[1] == 2)
     np.testing.assert_allclose(res.part_iou[1], [(n1 - 100) / n1, n2 / (n2 + 100), 1.0])
+
+
+def test_category_mean_leaves_out_excluded_categories():
+    perfect = coseg_vote([np.array([0, 1])], [np.array([0, 1])], parts=[0, 1])
+    half = coseg_vote([np.array([0, 0])], [np.array([0, 1])], parts=[0, 1])
+    assert half.miou == pytest.approx(0.25)        # part 0: 1/2, part 1: 0
+    results = {"Chair": perfect, "Table": half, "Car": half}
+    assert category_mean(results) == pytest.approx(0.5)
+    assert category_mean(results, exclude=["car"]) == pytest.approx(0.625)
+    with pytest.raises(InputError, match="no category left"):
+        category_mean({"Car": half}, exclude=["Car"])

@@ -15,7 +15,7 @@ costs O(shapes x labels x parts), not a pass over the points.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -204,3 +204,20 @@ def coseg_daenet(pred: Sequence[np.ndarray], gt: Sequence[np.ndarray], parts,
             else:
                 mapping[x] = kept
     return _result(conf, mapping)
+
+
+def category_mean(results: Mapping[str, CosegResult], exclude: Sequence[str] = ()) -> float:
+    """Mean of the categories' mIoU (the "Mean" column of the co-segmentation table).
+
+    Parameters
+    ----------
+    results : dict category -> CosegResult
+    exclude : list of str
+        Categories left out of the mean (the paper's table: ShapeNetPart without car),
+        compared case-insensitively.
+    """
+    skip = {c.lower() for c in exclude}
+    values = [r.miou for c, r in results.items() if c.lower() not in skip]
+    if not values:
+        raise InputError("no category left to average")
+    return float(np.mean(values))
