@@ -115,9 +115,14 @@ class TrainConfig:
     lr_decay_every: int = 1000
     lr_decay_factor: float = 0.5
     kl_weight: float = 1e-5
+    """lambda_KL, weight of the latent prior term."""
+    latent_prior: Literal["kl", "code"] = "kl"
+    """"kl": KL(N(mu, diag var) of the batch's codes || N(0, I)); "code": DeepSDF's mean ||z||^2/2."""
     loss: Literal["l2", "clamped_l1"] = "l2"
+    """Data term: squared error, or DeepSDF's L1 of values clamped to [-clamp, clamp]."""
     clamp: float = 0.1
     latent_init_std: float = 0.01
+    """Codes start as N(0, latent_init_std^2)."""
     checkpoint_every: int = 500
     log_every: int = 10
     seed: int = 0
