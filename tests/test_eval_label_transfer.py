@@ -149,6 +149,7 @@ def test_choose_sources_errors():
     (lambda: index_vote_labels([np.array([0, 3])], [np.array([0, 1])]), "outside -1..1"),
     (lambda: index_vote_labels([np.array([0]), np.array([0, 0])], [np.array([0]), np.array([1])]),
      "has 2 entries"),
+    (lambda: index_vote_labels([np.array([-1])], [np.array([], dtype=int)]), "all empty"),
 ])
 def test_bad_input_raises_one_line_error(call, message):
     with pytest.raises(InputError, match=message) as err:

@@ -148,6 +148,8 @@ def index_vote_labels(source_index: Sequence[np.ndarray], source_labels: Sequenc
         raise InputError(f"weights has {len(weights)} sources but source_index has {len(source_index)}")
     labs = [as_labels(lab, f"source_labels[{s}]") for s, lab in enumerate(source_labels)]
     classes = np.unique(np.concatenate(labs))
+    if classes.size == 0:
+        raise InputError("source_labels are all empty: nothing to vote with")
     n = None
     scores = None
     for s, (ind, lab) in enumerate(zip(source_index, labs)):
