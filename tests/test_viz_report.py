@@ -1,0 +1,165 @@
+"""The HTML report and the render command on small synthetic workspaces."""
+
+from __future__ import annotations
+
+import html
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from genanalysis.cli import main
+from genanalysis.errors import InputError, WorkspaceError
+from genanalysis.viz import data
+from genanalysis.viz.report import MARKER, report_stage
+from genanalysis.viz.synthetic import make_synthetic_workspace
+from genanalysis.workspace import Workspace
+
+SMALL = dict(count=3, n=100, steps=3)
+
+
+def _imgs(index: Path) -> list[str]:
+    return re.findall(r'<img src="([^"]+)"', index.read_text())
+
+
+def _non_blank(path: Path) -> bool:
+    a = np.asarray(Image.open(path).convert("RGB"))
+    return len(np.unique(a.reshape(-1, 3), axis=0)) > 1
+
+
+@pytest.fixture(scope="module")
+def full_ws(tmp_path_factory) -> Workspace:
+    return make_synthetic_workspace(tmp_path_factory.mktemp("ws") / "ws", **SMALL)
+
+
+def test_full_report_has_every_section_and_only_local_images(full_ws, tmp_path):
+    out = tmp_path / "rep"
+    r = report_stage(full_ws.root, out, size=96)
+    assert r.sections == ["Collection", "Correspondences", "Shape variation", "Interpolation", "Training",
+                          "Metrics"]
+    assert r.notes == []
+    text = r.index.read_text()
+    srcs = _imgs(r.index)
+    assert len(srcs) == r.images == len(list((out / "img").iterdir()))
+    for s in srcs:
+        assert not re.match(r"^[a-z]+:", s) and not s.startswith("/")  # relative
+        assert _non_blank(out / s)
+    assert "<script" not in text and "http://" not in text and "https://" not in text
+    # per-shape IoU of the summary, metrics table, both interpolation rows
+    assert "IoU 0.900" in text and "chamfer-l2" in text and "0.00123" in text
+    assert "with the regulariser" in text and "without the regulariser" in text
+    assert (out / MARKER).exists()
+    # pairs: each shape with its highest-mean-weight partner (weights fall with |a - b|)
+    assert "table_00 → table_01" in text and "table_02 → table_01" in text
+
+
+def test_best_pairs_pick_highest_mean_weight(full_ws):
+    pairs, notes = data.best_pairs(full_ws, ["table_00", "table_01", "table_02"])
+    assert notes == []
+    assert [(p.source, p.target) for p in pairs] == [("table_00", "table_01"), ("table_01", "table_00"),
+                                                   ("table_02", "table_01")]
+    w = data.read_match(full_ws, "table_00", "table_01").weight
+    assert pairs[0].mean_weight == pytest.approx(w.mean())
+
+
+def test_report_before_segmentation_and_missing_sections(tmp_path):
+    ws = make_synthetic_workspace(tmp_path / "ws", stages=("samples",), **SMALL)
+    r = report_stage(ws.root, size=96)
+    assert r.index == ws.report_dir / "index.html"
+    assert r.sections == ["Collection"]
+    text = r.index.read_text()
+    assert "No segmentation yet" in text and "samples" in text
+    for title in ("Correspondences", "Shape variation", "Interpolation", "Training", "Metrics"):
+        assert any(n.startswith(title + ":") for n in r.notes)
+    assert text.count('class="note">Omitted:') == 5
+    # with reconstructions the gallery shows meshes instead
+    ws = make_synthetic_workspace(tmp_path / "ws2", stages=("reconstructions",), **SMALL)
+    r = report_stage(ws.root, size=96)
+    assert "reconstruction" in r.index.read_text() and len(_imgs(r.index)) == 3
+
+
+def test_malformed_files_become_notes_and_ids_are_escaped(tmp_path):
+    ws = make_synthetic_workspace(tmp_path / "ws", **SMALL)
+    ws.match("table_01", "table_02").write_bytes(b"not a zip")
+    ws.train_log.write_text("step,data\n0,x\n")
+    odd = 'a<b>&"c'
+    recs = ws.read_shapes()
+    recs.append({"id": odd, "category": "<i>x</i>"})
+    ws.write_shapes(recs)
+    pts, normals = data.read_surface_samples(ws, "table_00")
+    np.savez(ws.samples(odd), surface_points=pts, surface_normals=normals)
+    r = report_stage(ws.root, size=96)
+    text = r.index.read_text()
+    assert any("table_01__table_02.npz: not a readable .npz" in n for n in r.notes)
+    assert any("train.csv: line 2" in n for n in r.notes)
+    assert html.escape(odd) in text and odd not in text and "<i>x</i>" not in text
+    for s in _imgs(r.index):
+        assert (r.index.parent / s).exists()
+
+
+def test_report_refuses_foreign_folder_and_replaces_its_own(full_ws, tmp_path):
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep")
+    with pytest.raises(InputError, match="not a report"):
+        report_stage(full_ws.root, foreign)
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+    out = tmp_path / "rep"
+    report_stage(full_ws.root, out, size=96, max_shapes=1)
+    (out / "img" / "stale.png").write_bytes(b"x")
+    r = report_stage(full_ws.root, out, size=96, max_shapes=2)
+    assert not (out / "img" / "stale.png").exists()
+    assert "Showing the first 2 of 3 shapes" in r.index.read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "rep"]  # no temporary folders left
+    with pytest.raises(WorkspaceError, match="not a workspace folder"):
+        report_stage(tmp_path / "nope")
+    with pytest.raises(WorkspaceError, match="--compare"):
+        report_stage(full_ws.root, out, compare=tmp_path / "nope")
+
+
+def test_compare_workspace_gives_the_no_regulariser_strip(tmp_path):
+    ws = make_synthetic_workspace(tmp_path / "ws", stages=("interpolations",), **SMALL)
+    nr = Workspace(tmp_path / "nr")
+    nr.interpolations_dir.mkdir(parents=True)
+    ws.interpolations_nr_dir.rename(tmp_path / "moved")
+    (tmp_path / "moved" / "table_00__table_02").rename(nr.interpolations_dir / "table_00__table_02")
+    r = report_stage(ws.root, compare=nr.root, size=96)
+    text = r.index.read_text()
+    assert f"without the regulariser ({html.escape(str(nr.interpolations_dir))}" in text
+    assert len([s for s in _imgs(r.index) if "_nr_" in s]) == 3
+    r = report_stage(ws.root, size=96)
+    assert "No interpolation without the regulariser" in r.index.read_text()
+
+
+def test_render_command_writes_png_or_names_the_missing_output(full_ws, tmp_path, capsys):
+    for what in ("labels", "weights", "field", "recon", "distance"):
+        out = tmp_path / f"{what}.png"
+        assert main(["render", str(full_ws.root), "--shape", "table_01", "--what", what, "--out", str(out),
+                     "--size", "96"]) == 0
+        assert Image.open(out).size == (96, 96) and _non_blank(out)
+    ws = make_synthetic_workspace(tmp_path / "bare", stages=("samples",), **SMALL)
+    for what, missing in (("labels", "segmentation/labels/table_00.npy: no labels"),
+                          ("weights", "matches: no match with source"),
+                          ("field", "analysis/table_00.npz: no analysis"),
+                          ("recon", "reconstructions/table_00.ply: no reconstruction")):
+        out = tmp_path / f"bare_{what}.png"
+        capsys.readouterr()
+        assert main(["render", str(ws.root), "--shape", "table_00", "--what", what, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("genanalysis: error: ") and missing in err and "\n" not in err
+        assert not out.exists()
+    assert main(["render", str(full_ws.root), "--shape", "table_00", "--what", "field", "--index", "9",
+                 "--out", str(tmp_path / "f.png")]) == 2
+    assert "field 9 asked, the analysis holds 3" in capsys.readouterr().err
+
+
+def test_report_command_line(full_ws, tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["report", str(full_ws.root), "--out", str(out), "--size", "96", "--shape", "table_02",
+                 "--sample", "3"]) == 0
+    assert "6 sections" in capsys.readouterr().out
+    assert "Shape table_02" in (out / "index.html").read_text()
+    assert main(["report", str(full_ws.root), "--out", str(out), "--shape", "zzz"]) == 2
+    assert "no shape 'zzz'" in capsys.readouterr().err
