@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
-import genanalysis.io
 from genanalysis.cli import main
 from genanalysis.config import preset
 from genanalysis.errors import ConfigError, WorkspaceError
@@ -25,44 +23,6 @@ def _cfg(num_samples: int = 5000):
     cfg.data.num_samples = num_samples
     cfg.data.num_surface = 500
     return cfg
-
-
-@dataclass
-class Entry:
-    id: str
-    path: Path
-    category: str | None = None
-    split: str | None = None
-    format: str = "mesh"
-
-
-@dataclass
-class Dataset:
-    format: str
-    entries: list
-
-
-@pytest.fixture
-def io_layer(monkeypatch):
-    """Until genanalysis.io.scan/load exist: a minimal folder-of-meshes scanner."""
-    if hasattr(genanalysis.io, "scan"):
-        return
-    from genanalysis.io.mesh import read_mesh
-
-    def scan(path):
-        path = Path(path)
-        if not path.exists():
-            from genanalysis.errors import InputError
-
-            raise InputError("no such file or folder", path)
-        files = [path] if path.is_file() else sorted(p for p in path.iterdir() if p.suffix in (".off", ".obj", ".ply"))
-        return Dataset("mesh", [Entry(p.stem, p) for p in files])
-
-    def load(entry):
-        return read_mesh(entry.path, entry.id)
-
-    monkeypatch.setattr(genanalysis.io, "scan", scan, raising=False)
-    monkeypatch.setattr(genanalysis.io, "load", load, raising=False)
 
 
 @pytest.fixture
@@ -85,7 +45,7 @@ def _no_temp_files(root: Path) -> bool:
     return not [p for p in root.rglob("*") if ".tmp" in p.name]
 
 
-def test_prepare_writes_samples_records_and_config(io_layer, meshes, tmp_path):
+def test_prepare_writes_samples_records_and_config(meshes, tmp_path):
     folder, shapes = meshes
     ws = tmp_path / "ws"
     report = prepare_stage(str(folder), ws, _cfg(), test_count=1, progress=False)
@@ -117,7 +77,7 @@ def test_prepare_writes_samples_records_and_config(io_layer, meshes, tmp_path):
     assert _no_temp_files(ws)
 
 
-def test_prepare_resumes_and_force_redoes(io_layer, meshes, tmp_path):
+def test_prepare_resumes_and_force_redoes(meshes, tmp_path):
     folder, _ = meshes
     ws = tmp_path / "ws"
     prepare_stage(str(folder), ws, _cfg(), progress=False)
@@ -136,7 +96,7 @@ def test_prepare_resumes_and_force_redoes(io_layer, meshes, tmp_path):
         np.testing.assert_array_equal(z["points"], first)
 
 
-def test_prepare_refuses_other_data_settings_without_force(io_layer, meshes, tmp_path):
+def test_prepare_refuses_other_data_settings_without_force(meshes, tmp_path):
     folder, _ = meshes
     ws = tmp_path / "ws"
     prepare_stage(str(folder), ws, _cfg(), progress=False)
@@ -145,7 +105,7 @@ def test_prepare_refuses_other_data_settings_without_force(io_layer, meshes, tmp
     assert prepare_stage(str(folder), ws, _cfg(num_samples=3000), force=True, progress=False)["sampled"] == 4
 
 
-def test_shards_together_give_all(io_layer, meshes, tmp_path):
+def test_shards_together_give_all(meshes, tmp_path):
     folder, shapes = meshes
     ws = tmp_path / "ws"
     r0 = prepare_stage(str(folder), ws, _cfg(), shard=(0, 2), progress=False)
@@ -165,7 +125,7 @@ def test_shards_together_give_all(io_layer, meshes, tmp_path):
             np.testing.assert_array_equal(a["sdf"], b["sdf"])
 
 
-def test_bad_shapes_are_skipped_and_reported(io_layer, meshes, tmp_path, capsys):
+def test_bad_shapes_are_skipped_and_reported(meshes, tmp_path, capsys):
     folder, _ = meshes
     (folder / "e_garbage.off").write_text("OFF\n3 1 0\n0 0 0\nnot a number\n")
     nan = trimesh.creation.box()
@@ -189,7 +149,7 @@ def test_bad_shapes_are_skipped_and_reported(io_layer, meshes, tmp_path, capsys)
     assert _no_temp_files(ws)
 
 
-def test_repair_off_refuses_open_mesh(io_layer, meshes, tmp_path):
+def test_repair_off_refuses_open_mesh(meshes, tmp_path):
     folder, _ = meshes
     box = trimesh.creation.box()
     box.update_faces(np.arange(1, 12))
@@ -204,14 +164,14 @@ def test_repair_off_refuses_open_mesh(io_layer, meshes, tmp_path):
     assert rec["watertight"] is True and any("filled holes" in a for a in rec["repair"])
 
 
-def test_test_count_must_leave_training_shapes(io_layer, meshes, tmp_path):
+def test_test_count_must_leave_training_shapes(meshes, tmp_path):
     folder, _ = meshes
     with pytest.raises(ConfigError, match="no training shape"):
         prepare_stage(str(folder), tmp_path / "ws", _cfg(), test_count=4, progress=False)
     assert not (tmp_path / "ws" / "shapes.json").exists()
 
 
-def test_workers_give_the_same_samples(io_layer, meshes, tmp_path):
+def test_workers_give_the_same_samples(meshes, tmp_path):
     folder, shapes = meshes
     prepare_stage(str(folder), tmp_path / "one", _cfg(), progress=False)
     report = prepare_stage(str(folder), tmp_path / "two", _cfg(), workers=2, progress=False)
@@ -222,7 +182,7 @@ def test_workers_give_the_same_samples(io_layer, meshes, tmp_path):
             np.testing.assert_array_equal(a["sdf"], b["sdf"])
 
 
-def test_cli_prepare_exit_codes(io_layer, meshes, tmp_path, capsys):
+def test_cli_prepare_exit_codes(meshes, tmp_path, capsys):
     folder, _ = meshes
     config = tmp_path / "cfg.json"
     config.write_text(json.dumps({"preset": "tiny", "data": {"num_samples": 3000, "num_surface": 300}}))
@@ -249,7 +209,7 @@ def _write_ply_points(path: Path, points: np.ndarray, normals: np.ndarray | None
     PlyData([PlyElement.describe(arr, "vertex")]).write(str(path))
 
 
-def test_prepare_point_clouds_with_and_without_normals(io_layer, tmp_path):
+def test_prepare_point_clouds_with_and_without_normals(tmp_path):
     folder = tmp_path / "clouds"
     folder.mkdir()
     rng = np.random.default_rng(0)

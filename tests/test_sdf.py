@@ -258,8 +258,26 @@ def test_estimated_normals_are_outward():
     grad /= np.linalg.norm(grad, axis=1, keepdims=True)
     assert (np.einsum("ij,ij->i", n, grad) > 0.9).mean() > 0.98
     assert (np.einsum("ij,ij->i", n, grad) > 0).all()
-    # two separate spheres: each component oriented outward on its own
+    # two separate spheres: each oriented outward on its own
     two = np.concatenate([_sphere_cloud(800, 0.3) - 0.5, _sphere_cloud(800, 0.3, seed=1) + 0.5])
     n = estimate_normals(two, k=10)
     centre = np.where(np.arange(1600)[:, None] < 800, -0.5, 0.5)
     assert (np.einsum("ij,ij->i", n, two - centre) > 0).all()
+
+
+def test_estimated_normals_of_a_thin_plate_face_apart():
+    # a plate 0.08 thick, ~6 sampling spacings: the two sides must get opposite normals
+    plate = trimesh.creation.box(extents=(1.6, 0.08, 0.6))
+    pts, face = trimesh.sample.sample_surface(plate, 4000, seed=0)
+    n = estimate_normals(pts, k=10)
+    agree = np.einsum("ij,ij->i", n, plate.face_normals[face]) > 0
+    assert agree.mean() > 0.99
+    top, bottom = pts[:, 1] > 0.039, pts[:, 1] < -0.039
+    assert (n[top, 1] > 0).mean() > 0.99 and (n[bottom, 1] < 0).mean() > 0.99
+
+
+def test_normals_input_validation():
+    with pytest.raises(InputError, match="n >= 4"):
+        estimate_normals(np.zeros((3, 3)))
+    with pytest.raises(InputError, match="non-finite"):
+        estimate_normals(np.full((10, 3), np.nan))

@@ -81,7 +81,7 @@ def prepare_shape(shape: Shape, cfg: DataConfig, rng: np.random.Generator) -> Pr
     if shape.normals is not None:
         return PreparedShape(norm, points, None, np.asarray(shape.normals, dtype=np.float64), "normals", None, [])
     return PreparedShape(norm, points, None, estimate_normals(points, cfg.normal_k), "estimated_normals", None,
-                         [f"estimated normals (PCA on {cfg.normal_k} nearest points, MST orientation)"])
+                         [f"estimated normals (PCA on {cfg.normal_k} nearest points, oriented by ray visibility)"])
 
 
 def sample_prepared(prepared: PreparedShape, cfg: DataConfig, rng: np.random.Generator) -> SdfSamples:
@@ -99,14 +99,16 @@ def _label_info(shape: Shape) -> dict[str, Any] | None:
     if shape.labels is None:
         return None
     labels = np.asarray(shape.labels)
-    if shape.is_mesh and len(labels) == len(shape.faces):
+    if shape.extra.get("label_on") in ("vertex", "face"):
+        kind = "point" if shape.extra["label_on"] == "vertex" else "face"
+    elif shape.is_mesh and len(labels) == len(shape.faces):
         kind = "face"
     elif len(labels) == len(shape.points):
         kind = "point"
     else:
         kind = "other"  # e.g. MeshCNN's per-edge labels
     return {"per": kind, "count": int(len(labels)), "values": sorted(int(v) for v in np.unique(labels)),
-            "names": {str(k): v for k, v in shape.label_names.items()}}
+            "base": getattr(shape, "label_base", None), "names": {str(k): v for k, v in shape.label_names.items()}}
 
 
 def _record(entry: Any, shape: Shape, prepared: PreparedShape) -> dict[str, Any]:
@@ -266,7 +268,8 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
     -------
     dict
         ``shapes`` (records written), ``sampled``, ``skipped``, ``checked`` (counts),
-        ``failed`` (one line per bad shape of this shard: "file: problem").
+        ``failed`` (one line per bad shape of this shard, "file: problem"; shard 0 also
+        lists the files the scan could not read).
     """
     from genanalysis.io import scan
 
@@ -294,6 +297,10 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
     records: list[dict[str, Any]] = []
     counts = {"sampled": 0, "skipped": 0, "checked": 0}
     failed: list[str] = []
+    if shard[0] == 0:  # files the scan could not list: reported once, by the first shard
+        for problem in getattr(dataset, "problems", []):
+            failed.append(problem)
+            _report(problem)
     bar = tqdm(_run(tasks, workers), total=len(tasks), desc="prepare", unit="shape", disable=not progress,
                file=sys.stderr)
     for outcome in bar:
