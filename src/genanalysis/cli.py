@@ -131,7 +131,11 @@ def cmd_tto(args: argparse.Namespace) -> int:
     cfg = _resolve_config(args, args.workspace)
     if args.no_weighting:
         cfg.tto.weighting = False
-    tto_stage(args.workspace, cfg, shape_ids=_ids(args.shapes))
+    report = tto_stage(args.workspace, cfg, shape_ids=_ids(args.shapes))
+    if report["checkpoint"] is None:
+        print(f"tto skipped: {report['skipped']}")
+    else:
+        print(f"tto: {len(report['shapes'])} shapes, c1={report['c1']:.4g}, wrote {report['checkpoint']}")
     return 0
 
 

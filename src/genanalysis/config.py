@@ -151,6 +151,11 @@ class TTOConfig:
     weighting: bool = True
     """False: w = 1 in the ball (the 'no weighting' ablation)."""
     latents_per_step: int = 1
+    """Codes z drawn in the balls B(z_S0, c1) per step (Monte-Carlo of the integral)."""
+    shapes_per_step: int = 8
+    """Test shapes whose data term enters one step."""
+    seed: int = 0
+    """Seed of the shape, sample, code and direction draws."""
 
 
 @dataclass

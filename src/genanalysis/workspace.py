@@ -132,6 +132,11 @@ class Workspace:
         return self.checkpoints_dir / "last.pt"
 
     @property
+    def tto_checkpoint(self) -> Path:
+        """Weights fine-tuned by test-time optimisation (the trained last.pt stays intact)."""
+        return self.checkpoints_dir / "tto.pt"
+
+    @property
     def latents_dir(self) -> Path:
         return self.root / "latents"
 

@@ -19,7 +19,7 @@ from genanalysis.aaap.energy import AAAPMatrices, Model, Penalty, aaap_matrices,
 from genanalysis.aaap.neighbors import knn_neighborhoods
 from genanalysis.aaap.operator import AAAPSolver
 from genanalysis.aaap.surface import SDF, farthest_point_sampling, newton_project, sdf_gradients
-from genanalysis.config import Config
+from genanalysis.config import Config, RegularizerConfig
 from genanalysis.errors import InputError
 
 
@@ -136,6 +136,31 @@ def _sample_latent(latents: torch.Tensor, source: str, generator: torch.Generato
     return (1 - t) * latents[pair[0]] + t * latents[pair[1]]
 
 
+def regularizer_from_seeds(sdf: SDF, z: torch.Tensor, seeds: torch.Tensor, rc: RegularizerConfig,
+                           generator: torch.Generator) -> torch.Tensor | None:
+    """r(theta, z) from seed points of a nearby surface (DESIGN §5.1, §5.4).
+
+    ``rc.num_points`` seeds are drawn from ``seeds`` (P, 3) (random or FPS), Newton
+    projected onto g(., z) = 0, those left with |g| > ``rc.projection_tol`` dropped,
+    and r is estimated with ``rc.num_directions`` directions in the unit ball.
+    Returns None when fewer than k + 2 samples reach the level set.
+    """
+    if rc.subsample == "fps":
+        start = int(torch.randint(len(seeds), (), generator=generator))
+        pick = torch.as_tensor(farthest_point_sampling(seeds.detach().cpu().numpy(), rc.num_points, start))
+    else:
+        pick = torch.randperm(len(seeds), generator=generator)[: rc.num_points]
+    x = seeds[pick.to(seeds.device)].to(z)
+    x = newton_project(sdf, x, z, steps=rc.newton_steps, max_step=rc.newton_max_step)
+    with torch.no_grad():
+        keep = (sdf(x, z).abs() < rc.projection_tol) & torch.isfinite(x).all(1)
+    x = x[keep]
+    if len(x) < rc.k + 2:
+        return None
+    v = unit_ball(rc.num_directions, z.shape[-1], generator).to(z)
+    return regularizer_value(sdf, z, x, v, rc.k, rc.mu_r, rc.mu_s, rc.model, rc.penalty, rc.alpha, rc.max_angle)
+
+
 def make_training_regularizer(cfg: Config, surface_points: torch.Tensor
                               ) -> Callable[[torch.nn.Module, torch.Tensor, torch.Generator], torch.Tensor]:
     """The unweighted training term r for ``train_stage`` (DESIGN §4.3, §5.4).
@@ -149,12 +174,10 @@ def make_training_regularizer(cfg: Config, surface_points: torch.Tensor
     -------
     ``regularizer(decoder, latents (S, q), generator) -> 0-d tensor``: for each of
     ``num_latents`` codes z (``latent_source``: N(0, I), the codes' Gaussian, or on a
-    segment between two training codes), the
-    surface samples of the training shape with the nearest code are subsampled to
-    ``num_points`` (random or FPS), Newton-projected onto g(., z) = 0, and r is
-    estimated with ``num_directions`` directions in the unit ball; the mean over the
-    codes is returned. Codes whose projected samples do not reach the level set
-    (fewer than k + 2 points within ``projection_tol``) contribute 0.
+    segment between two training codes), r is estimated from the surface samples of
+    the training shape with the nearest code (:func:`regularizer_from_seeds`); the
+    mean over the codes is returned. Codes whose seeds do not reach the level set
+    contribute 0.
     """
     rc = cfg.regularizer
     surface = torch.as_tensor(surface_points).detach()
@@ -165,29 +188,13 @@ def make_training_regularizer(cfg: Config, surface_points: torch.Tensor
         if len(latents) != len(surface):
             raise InputError(f"{len(latents)} latents for {len(surface)} surface point sets", "latents")
         latents = latents.detach()
-        total = None
+        total = torch.zeros((), dtype=latents.dtype, device=latents.device)
         for _ in range(rc.num_latents):
             z = _sample_latent(latents, rc.latent_source, generator)
             nearest = int(torch.argmin(((latents - z) ** 2).sum(1)))
-            seeds = surface[nearest]
-            if rc.subsample == "fps":
-                start = int(torch.randint(len(seeds), (), generator=generator))
-                pick = torch.as_tensor(farthest_point_sampling(seeds.cpu().numpy(), rc.num_points, start))
-            else:
-                pick = torch.randperm(len(seeds), generator=generator)[: rc.num_points]
-            x = seeds[pick.to(seeds.device)].to(latents)
-            x = newton_project(decoder, x, z, steps=rc.newton_steps, max_step=rc.newton_max_step)
-            with torch.no_grad():
-                keep = (decoder(x, z).abs() < rc.projection_tol) & torch.isfinite(x).all(1)
-            x = x[keep]
-            if len(x) < rc.k + 2:
-                continue
-            v = unit_ball(rc.num_directions, latents.shape[1], generator).to(latents)
-            value = regularizer_value(decoder, z, x, v, rc.k, rc.mu_r, rc.mu_s, rc.model, rc.penalty, rc.alpha,
-                                      rc.max_angle)
-            total = value if total is None else total + value
-        if total is None:
-            return torch.zeros((), dtype=latents.dtype, device=latents.device)
+            value = regularizer_from_seeds(decoder, z, surface[nearest], rc, generator)
+            if value is not None:
+                total = total + value
         return total / rc.num_latents
 
     return regularizer

@@ -1,0 +1,158 @@
+"""Test-time optimisation (TTO) of the decoder weights around the fitted test codes (DESIGN §5.5).
+
+    min_theta mean_S [ l_data(S, g(., z_S0)) + mu * E_{z ~ U(B(z_S0, c1))} w(z) r(theta, z) ]
+
+with w(z) = exp(-|z - z_S0|^2 / (2 c2^2)) (or 1 for the "no weighting" ablation),
+c1 = median over the test shapes of the distance from z_S0 to the nearest training
+code, c2 = c1 / 3 and mu = ``tto.weight``. The ball integral of the paper is
+estimated by Monte Carlo over z uniform in the ball (its volume is a constant folded
+into mu). The codes stay fixed; the fine-tuned weights are written to
+``WS/checkpoints/tto.pt`` and the trained ``last.pt`` is left intact.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from genanalysis.aaap.regularizer import regularizer_from_seeds, unit_ball
+from genanalysis.config import Config
+from genanalysis.errors import InputError, TrainingError, WorkspaceError
+from genanalysis.workspace import Workspace, atomic_torch_save, atomic_write_text
+
+
+class TTOResult(NamedTuple):
+    """Outcome of :func:`test_time_optimize`."""
+
+    c1: float
+    """Radius of the balls around the test codes."""
+    c2: float
+    """Width of the Gaussian weight."""
+    log: list[dict[str, float]]
+    """Per step: step, data, reg (weighted mean of r), total."""
+
+
+def ball_radius(codes: torch.Tensor, train_codes: torch.Tensor) -> float:
+    """c1: median over the rows of ``codes`` (T, q) of the distance to the nearest row of ``train_codes`` (S, q)."""
+    dist = torch.cdist(codes.double(), train_codes.double()).min(1).values
+    return float(dist.median())
+
+
+def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: list, train_codes: torch.Tensor,
+                       cfg: Config, generator: torch.Generator, progress: bool = True) -> TTOResult:
+    """Fine-tune ``decoder`` in place on the test shapes (codes fixed).
+
+    Parameters
+    ----------
+    decoder : the trained decoder (its parameters are made trainable).
+    codes : (T, q) fitted codes z_S0 of the test shapes.
+    samples : T ShapeSamples (points, sdf, surface) of the test shapes, normalised frame.
+    train_codes : (S, q) training codes (for c1).
+    cfg : full config (``tto``, ``regularizer`` for r's settings, ``train`` for the data term).
+    generator : CPU generator of every random draw.
+    """
+    from genanalysis.model.data import draw_batch
+    from genanalysis.model.losses import data_loss
+
+    tc = cfg.tto
+    param = next(decoder.parameters())
+    codes = codes.to(param)
+    c1 = ball_radius(codes, train_codes.to(param))
+    if not math.isfinite(c1) or c1 <= 0:
+        raise InputError(f"test codes coincide with training codes (c1 = {c1}); nothing to regularise around",
+                         "latents")
+    c2 = c1 / 3.0
+    decoder.requires_grad_(True)
+    opt = torch.optim.Adam(decoder.parameters(), lr=tc.lr)
+    batch = max(1, min(tc.shapes_per_step, len(codes)))
+    log: list[dict[str, float]] = []
+    for step in tqdm(range(1, tc.steps + 1), desc="tto", disable=not progress, mininterval=1.0):
+        idx = torch.randperm(len(codes), generator=generator)[:batch]
+        pts, sdf = draw_batch(samples, idx, cfg.train.samples_per_shape, generator)
+        pred = decoder(pts.to(param), codes[idx.to(param.device)][:, None, :])
+        l_data = data_loss(pred, sdf.to(param), cfg.train.loss, cfg.train.clamp)
+        l_reg = torch.zeros((), dtype=param.dtype, device=param.device)
+        for _ in range(tc.latents_per_step):
+            t = int(idx[torch.randint(len(idx), (), generator=generator)])
+            offset = c1 * unit_ball(1, codes.shape[1], generator)[0].to(param)
+            w = math.exp(-float((offset ** 2).sum()) / (2 * c2 ** 2)) if tc.weighting else 1.0
+            r = regularizer_from_seeds(decoder, codes[t] + offset, samples[t].surface.to(param), cfg.regularizer,
+                                       generator)
+            if r is not None:
+                l_reg = l_reg + w * r
+        l_reg = l_reg / tc.latents_per_step
+        total = l_data + tc.weight * l_reg
+        values = [float(l_data.detach()), float(l_reg.detach()), float(total.detach())]
+        if not all(math.isfinite(v) for v in values):
+            raise TrainingError(f"TTO loss became non-finite at step {step} (data={values[0]:.4g}, "
+                                f"reg={values[1]:.4g}); lower tto.lr or tto.weight", "tto")
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        opt.step()
+        log.append({"step": step, "data": values[0], "reg": values[1], "total": values[2]})
+    decoder.requires_grad_(False)
+    return TTOResult(c1, c2, log)
+
+
+def _read_code(ws: Workspace, shape_id: str, q: int) -> np.ndarray:
+    path = ws.require(ws.latent(shape_id), "fitted code", "genanalysis fit")
+    try:
+        code = np.load(path)
+    except (OSError, ValueError) as err:
+        raise WorkspaceError(f"unreadable code ({err})", path) from None
+    if code.shape != (q,) or not np.isfinite(code).all():
+        raise WorkspaceError(f"a code must hold {q} finite numbers, got shape {code.shape}", path)
+    return code
+
+
+def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None) -> dict[str, Any]:
+    """Run TTO on the fitted test shapes and write ``WS/checkpoints/tto.pt``.
+
+    Parameters
+    ----------
+    ws : workspace after ``train`` and ``fit``.
+    cfg : full config; ``tto.enabled`` False skips the stage (the "no TTO" ablation).
+    shape_ids : shapes to optimise around (default: the "test" split).
+
+    Returns
+    -------
+    dict with ``checkpoint`` (path or None), ``shapes``, ``c1``, ``c2``, ``losses`` (last step).
+    """
+    from genanalysis.model.checkpoint import load_checkpoint, load_trained
+    from genanalysis.model.data import load_samples, select_shapes
+    from genanalysis.model.device import resolve_device
+
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    if not cfg.tto.enabled:
+        return {"checkpoint": None, "shapes": [], "skipped": "tto.enabled is false"}
+    records = select_shapes(ws, split="test" if shape_ids is None else None, ids=shape_ids)
+    ids = [str(r["id"]) for r in records]
+    device = resolve_device(cfg.device)
+    model = load_trained(ws, cfg, device)
+    codes = torch.as_tensor(np.stack([_read_code(ws, i, cfg.model.latent_size) for i in ids]))
+    samples = [load_samples(ws.samples(i)) for i in ids]
+    for i, s in zip(ids, samples):
+        if len(s.surface) == 0:
+            raise WorkspaceError("samples hold no surface_points, which TTO needs", ws.samples(i))
+    gen = torch.Generator().manual_seed(cfg.tto.seed)
+    result = test_time_optimize(model.decoder, codes, samples, model.latents, cfg, gen)
+
+    state = load_checkpoint(ws.last_checkpoint, cfg)
+    state["decoder"] = {k: v.detach().cpu() for k, v in model.decoder.state_dict().items()}
+    state["tto"] = {"shape_ids": ids, "c1": result.c1, "c2": result.c2, "steps": cfg.tto.steps,
+                    "weight": cfg.tto.weight, "weighting": cfg.tto.weighting, "trained_step": model.step}
+    atomic_torch_save(ws.tto_checkpoint, state)
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=["step", "data", "reg", "total"])
+    writer.writeheader()
+    writer.writerows(result.log)
+    atomic_write_text(ws.logs_dir / "tto.csv", text.getvalue())
+    return {"checkpoint": str(ws.tto_checkpoint), "shapes": ids, "c1": result.c1, "c2": result.c2,
+            "losses": result.log[-1] if result.log else {}}
