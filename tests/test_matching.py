@@ -1,0 +1,81 @@
+"""Stage III matching on the analytic two-box family, whose true correspondence is known."""
+
+import numpy as np
+import pytest
+import torch
+
+from genanalysis.aaap.analytic import two_box_family
+from genanalysis.aaap.energy import aaap_matrices
+from genanalysis.aaap.neighbors import knn_neighborhoods
+from genanalysis.aaap.surface import marching_cubes_points, sdf_gradients
+from genanalysis.errors import InputError
+from genanalysis.matching.propagate import confidence, local_distortion, match_shapes
+
+
+@pytest.fixture(scope="module")
+def family():
+    return two_box_family()
+
+
+@pytest.fixture(scope="module")
+def source(family):
+    z0 = torch.zeros(3, dtype=torch.float64)
+    pts = marching_cubes_points(family.sdf, z0, 400, resolution=48)
+    return z0, np.asarray(pts, dtype=np.float64)
+
+
+def _true_target(family, points, z0, z1):
+    """x' = c + A(z1) A(z0)^-1 (x - c) on the box each point belongs to."""
+    x = torch.as_tensor(points)
+    u1, u2 = family._local(x, z0)
+    h = family.halves
+    first = (torch.abs(u1) - h[0]).max(-1).values <= (torch.abs(u2) - h[1]).max(-1).values
+    A1, A2 = family.maps(z1)
+    c = family.centers
+    x1 = c[0] + u1 @ A1.T
+    x2 = c[1] + u2 @ A2.T
+    return torch.where(first[:, None], x1, x2).numpy()
+
+
+def test_distortion_of_rigid_motions_is_zero():
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(60, 3))
+    nb = knn_neighborhoods(p, None, 8)
+    mats = aaap_matrices(p, nb, 0.01, 0.01)
+    assert np.abs(local_distortion(p, p + np.array([0.3, -0.1, 0.2]), mats)).max() < 1e-9
+    w = np.array([0.02, -0.05, 0.03])
+    assert np.abs(local_distortion(p, p + np.cross(w, p), mats)).max() < 1e-8
+    # a bend (non-affine) is distorted
+    bent = p + 0.2 * np.stack([np.zeros(60), p[:, 0] ** 2, np.zeros(60)], 1)
+    assert local_distortion(p, bent, mats).mean() > 1e-3
+
+
+def test_confidence():
+    w = confidence(np.array([0.0, 1.0, 2.0, 3.0]))
+    assert w[0] == 1.0 and np.all(np.diff(w) < 0)
+    np.testing.assert_allclose(w[1], np.exp(-1 / (2 * 1.5 ** 2)))
+    assert np.all(confidence(np.zeros(5)) == 1)
+
+
+def test_match_lands_on_target_and_follows_true_motion(family, source):
+    z0, p0 = source
+    z1 = torch.tensor([0.3, 0.25, 0.2], dtype=torch.float64)
+    res = match_shapes(family.sdf, z0, z1, p0, num_steps=3, k=10, tol=1e-6)
+    g = sdf_gradients(family.sdf, torch.as_tensor(res.points), z1, with_grad_z=False).values
+    assert res.max_residual < 1e-6 and float(g.abs().max()) < 1e-6
+    assert len(res.path) == 5 and res.weight.shape == (len(p0),)
+    assert np.all((res.weight > 0) & (res.weight <= 1))
+    truth = _true_target(family, p0, z0, z1)
+    err = np.linalg.norm(res.points - truth, axis=1)
+    naive = np.linalg.norm(p0 - truth, axis=1)
+    # the true motion moves points by up to ~0.2; matched points stay within a few % of the diagonal
+    assert err.mean() < 0.1 * naive.mean()
+    assert err.mean() < 0.01
+
+
+def test_bad_codes(family, source):
+    z0, p0 = source
+    with pytest.raises(InputError):
+        match_shapes(family.sdf, z0, torch.zeros(4, dtype=torch.float64), p0)
+    with pytest.raises(InputError):
+        match_shapes(family.sdf, z0, z0, p0[:, :2])
