@@ -73,7 +73,7 @@ def fit_latent(decoder: Decoder, samples: ShapeSamples, steps: int, lr: float, s
         (grad,) = torch.autograd.grad(total, [z])
         z.grad = grad
         opt.step()
-    return FitResult(z.detach().float().cpu(), float(l_data), float(l_prior))
+    return FitResult(z.detach().float().cpu(), float(l_data.detach()), float(l_prior.detach()))
 
 
 def _seed(base: int, shape_id: str) -> int:

@@ -118,10 +118,11 @@ def extract_mesh(sdf_fn: SdfFn, z: Tensor, resolution: int = 128, chunk: int = 6
     return Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
 
 
-def write_ply(path: str | Path, mesh: Mesh) -> None:
-    """Write a mesh as binary PLY atomically."""
+def write_ply(path: str | Path, mesh: Mesh | tuple[np.ndarray, np.ndarray]) -> None:
+    """Write a mesh (or a (vertices, faces) pair) as binary PLY, atomically."""
+    vertices, faces = mesh
     with atomic_path(path) as tmp:
-        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(tmp, file_type="ply")
+        trimesh.Trimesh(vertices, faces, process=False).export(tmp, file_type="ply")
 
 
 def read_latent(ws: Workspace, shape_id: str) -> np.ndarray:

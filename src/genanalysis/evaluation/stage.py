@@ -1,0 +1,134 @@
+"""The ``evaluate`` stage: compute one protocol's metric and merge it into WS/metrics.json.
+
+Protocols are a plain dict, name -> function ``(ws, cfg, gt) -> metrics entry``;
+add a protocol by adding an entry to :data:`PROTOCOLS` (and an alias to
+:data:`ALIASES` if wanted).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import trimesh
+from tqdm import tqdm
+
+from genanalysis.config import Config
+from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_points, subsample_points
+from genanalysis.workspace import Workspace, atomic_write_json, atomic_write_text
+
+MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
+
+
+def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except (OSError, ValueError, KeyError, IndexError) as err:
+        raise InputError(f"cannot read mesh ({err})", path) from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError("holds no triangles", path)
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def ground_truth_points(ws: Workspace, record: dict[str, Any], gt: str | Path | None = None,
+                        count: int = NUM_POINTS, seed: int = 0) -> tuple[np.ndarray, str]:
+    """Points on a shape's true surface in the normalised frame, and where they came from.
+
+    In order: a mesh ``<gt>/<id>.<ext>`` (input coordinates) when ``gt`` is given;
+    the source mesh of a ``kind: "mesh"`` record; else the ``surface_points`` of its
+    samples (point clouds, procedural shapes). Meshes are normalised with the stored
+    ``center``/``scale`` (``x_norm = (x - center) * scale``) and sampled by area.
+    """
+    shape_id = str(record["id"])
+    mesh_path = None
+    if gt is not None:
+        hits = [Path(gt) / f"{shape_id}{s}" for s in MESH_SUFFIXES if (Path(gt) / f"{shape_id}{s}").exists()]
+        if not hits:
+            raise InputError(f"no ground-truth mesh for shape {shape_id!r} ({shape_id}.off/.obj/.ply/...)", gt)
+        mesh_path = hits[0]
+    elif record.get("kind") == "mesh":
+        source = Path(record.get("source_path") or record.get("source") or "")
+        if source.suffix.lower() in MESH_SUFFIXES and source.is_file():
+            mesh_path = source
+    if mesh_path is not None:
+        if record.get("center") is None or record.get("scale") is None:
+            raise WorkspaceError(f"shape {shape_id!r} has no stored center/scale", ws.shapes_json)
+        v, f = _read_mesh(mesh_path)
+        v = (v - np.asarray(record["center"], dtype=np.float64)) * float(record["scale"])
+        return sample_mesh_points(v, f, count, seed), str(mesh_path)
+    path = ws.samples(shape_id)
+    if not path.exists():
+        raise WorkspaceError("no samples, so no ground-truth surface points", path)
+    with np.load(path) as data:
+        if "surface_points" not in data.files or len(data["surface_points"]) == 0:
+            raise WorkspaceError("samples hold no surface_points", path)
+        surface = data["surface_points"]
+    return subsample_points(surface, count, seed), str(path)
+
+
+def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -> dict[str, Any]:
+    """``chamfer-l2`` of every reconstruction in WS/reconstructions against its ground truth.
+
+    Writes WS/eval/chamfer.csv (id, split, chamfer_l2, gt source) and returns the
+    metrics entry ``{"protocol", "mean", "per_shape", "by_split", "points", "frame", "failed"}``.
+    """
+    records = {str(r["id"]): r for r in ws.read_shapes()}
+    ids = [i for i in records if ws.reconstruction(i).exists()]
+    if not ids:
+        raise WorkspaceError("no reconstructions to evaluate (run `genanalysis reconstruct` first)",
+                             ws.reconstructions_dir)
+    rows, per_shape, failed = [], {}, {}
+    for shape_id in tqdm(ids, desc="chamfer"):
+        try:
+            v, f = _read_mesh(ws.reconstruction(shape_id))
+            pred = sample_mesh_points(v, f, NUM_POINTS, seed=0)
+            true, origin = ground_truth_points(ws, records[shape_id], gt, NUM_POINTS, seed=1)
+        except GenAnalysisError as err:
+            failed[shape_id] = str(err)
+            tqdm.write(f"genanalysis: skipped {shape_id}: {err}")
+            continue
+        cd = chamfer_l2(pred, true)
+        per_shape[shape_id] = cd
+        rows.append({"id": shape_id, "split": records[shape_id].get("split"), "chamfer_l2": cd, "gt": origin})
+    if not per_shape:
+        raise WorkspaceError(f"no reconstruction could be evaluated ({next(iter(failed.values()))})",
+                             ws.reconstructions_dir)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=["id", "split", "chamfer_l2", "gt"])
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(ws.root / "eval" / "chamfer.csv", buf.getvalue())
+    by_split: dict[str, float] = {}
+    for split in sorted({str(r["split"]) for r in rows}):
+        vals = [r["chamfer_l2"] for r in rows if str(r["split"]) == split]
+        by_split[split] = float(np.mean(vals))
+    return {"protocol": "chamfer-l2", "mean": float(np.mean(list(per_shape.values()))), "per_shape": per_shape,
+            "by_split": by_split, "points": NUM_POINTS, "frame": "normalised", "failed": failed}
+
+
+PROTOCOLS: dict[str, Callable[[Workspace, Config, Any], dict[str, Any]]] = {
+    "chamfer-l2": chamfer_protocol,
+}
+"""Protocol name -> function(ws, cfg, gt) returning the entry stored under that name in metrics.json."""
+
+ALIASES = {"chamfer": "chamfer-l2"}
+
+
+def evaluate_stage(ws: Workspace | str | Path, cfg: Config, protocol: str = "chamfer-l2",
+                   gt: str | Path | None = None) -> dict[str, Any]:
+    """Run ``protocol`` on the workspace and merge its entry into WS/metrics.json.
+
+    Raises ConfigError for an unknown protocol (listing the known ones). Returns the entry.
+    """
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    name = ALIASES.get(protocol, protocol)
+    if name not in PROTOCOLS:
+        known = ", ".join(sorted(PROTOCOLS) + [f"{a} (= {t})" for a, t in ALIASES.items()])
+        raise ConfigError(f"unknown protocol {protocol!r} (known: {known})")
+    entry = PROTOCOLS[name](ws, cfg, gt)
+    ws.update_metrics({name: entry})
+    return entry
