@@ -1,0 +1,123 @@
+"""Consistent segmentation of a collection (DESIGN §8, paper §4.4, Algorithm 1).
+
+Over-segments of every shape become the nodes of one graph (``block_affinity``:
+intra-shape affinities from the Stage II distance, inter-shape links from the
+Stage III correspondences); its spectral embedding is clustered into K parts, and
+each sample takes the part of its segment.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, NamedTuple, Sequence
+
+import numpy as np
+import scipy.sparse
+
+from genanalysis.errors import ConfigError, InputError
+from genanalysis.segmentation.affinity import Correspondence, block_affinity
+from genanalysis.segmentation.graph import knn_graph
+from genanalysis.segmentation.spectral import (
+    choose_num_parts,
+    farthest_point_centres,
+    fps_radii,
+    soft_kmeans,
+    spectral_embedding,
+)
+
+
+class CoSegmentation(NamedTuple):
+    """Part labels of a collection, consistent across shapes."""
+
+    num_parts: int
+    """K, chosen or given."""
+    segment_labels: list[np.ndarray]
+    """Per shape, (m_s,) int64 part of each over-segment."""
+    sample_labels: list[np.ndarray]
+    """Per shape, (n_s,) int64 part of each sample."""
+    probabilities: np.ndarray
+    """(T, K) float64 soft assignment of every segment (rows: shapes' segments in order)."""
+    embedding: np.ndarray
+    """(T, e − 1) float64 scaled spectral embedding of the segments."""
+    fps_radii: np.ndarray
+    """Covering radii r_1.. of the farthest-point centres used to choose K."""
+    affinity: scipy.sparse.csr_matrix
+    """(T, T) block affinity W."""
+    offsets: np.ndarray
+    """(S + 1,) int64 row offsets of each shape's segments in W."""
+
+
+def cosegment(
+    distances: Sequence[np.ndarray],
+    segments: Sequence[np.ndarray],
+    points: Sequence[np.ndarray],
+    correspondences: Mapping[tuple[int, int], Correspondence | tuple[np.ndarray, np.ndarray]],
+    num_parts: int | None = None,
+    num_similar: int = 10,
+    cross_weight: float = 2.0,
+    num_eigenvectors: int = 10,
+    max_parts: int = 10,
+    k: int = 10,
+    seed: int = 0,
+) -> CoSegmentation:
+    """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
+
+    Parameters
+    ----------
+    distances : S arrays (n_s, n_s), Stage II distance matrices.
+    segments : S int arrays (n_s,), over-segment ids (``oversegment``).
+    points : S arrays (n_s, 3), the samples (their kNN graph gives segment adjacency).
+    correspondences : {(a, b): (index (n_a,) int into b's samples, weight (n_a,))}
+        for ordered pairs of shape indices (Stage III output); either direction or both.
+    num_parts : K, or None to choose it from the farthest-point radii.
+    num_similar : links per shape to its most similar shapes (mean weight).
+    cross_weight : λ of the inter-shape blocks.
+    num_eigenvectors : e; the embedding uses u_2..u_e.
+    max_parts : largest K considered when choosing automatically.
+    k : neighbours of the kNN graph.
+    seed : seed of the mixture fit.
+
+    Returns
+    -------
+    CoSegmentation
+    """
+    if len(points) != len(distances):
+        raise InputError("distances and points must list the same number of shapes")
+    graphs = [knn_graph(p, k) for p in points]
+    for s, (p, seg) in enumerate(zip(points, segments)):
+        if np.asarray(p).shape[0] != np.asarray(seg).shape[0]:
+            raise InputError(f"shape {s}: {np.asarray(p).shape[0]} points but {np.asarray(seg).shape[0]} segment ids")
+    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight)
+    T = int(block.offsets[-1])
+    if num_parts is not None:
+        K = int(num_parts)
+        if K < 1:
+            raise ConfigError(f"num_parts = {num_parts} must be >= 1")
+        if K > T:
+            raise ConfigError(f"num_parts = {K} exceeds the {T} over-segments of the collection")
+    if T < 2:
+        labels = np.zeros(T, dtype=np.int64)
+        return _result(1, labels, np.ones((T, 1)), np.zeros((T, 0)), np.zeros(0), block, segments)
+    X = spectral_embedding(block.W, num_eigenvectors)
+    if num_parts is None:
+        centres, radii = fps_radii(X, min(int(max_parts), T))
+        K = choose_num_parts(radii)
+    else:
+        centres, radii = farthest_point_centres(X, K)
+    clusters = soft_kmeans(X, X[centres[:K]], seed=seed)
+    K_used = int(clusters.labels.max()) + 1
+    return _result(K_used, clusters.labels, clusters.probabilities[:, :K_used], X, radii, block, segments)
+
+
+def _result(K, labels, prob, X, radii, block, segments) -> CoSegmentation:
+    seg_labels = [labels[block.offsets[s]: block.offsets[s + 1]] for s in range(len(segments))]
+    sample_labels = [sl[np.asarray(seg)] for sl, seg in zip(seg_labels, segments)]
+    return CoSegmentation(
+        num_parts=K,
+        segment_labels=seg_labels,
+        sample_labels=sample_labels,
+        probabilities=prob,
+        embedding=X,
+        fps_radii=radii,
+        affinity=block.W,
+        offsets=block.offsets,
+    )

@@ -1,0 +1,165 @@
+"""Spectral clustering of the segment affinity (DESIGN §8.3, Algorithm 1).
+
+Embedding: eigenvectors u_2..u_e of the smallest eigenvalues of the normalised
+Laplacian L̄ = I − D^{-1/2} W D^{-1/2}, each scaled by sqrt(λ̄_2 / λ̄_l).  Parts:
+soft (probabilistic, isotropic) k-means, i.e. a spherical Gaussian mixture, from
+farthest-point initial centres; the number of parts K maximises r_{K−1}/r_K, r_k
+the covering radius of the first k farthest-point centres.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+from sklearn.mixture import GaussianMixture
+
+from genanalysis.errors import ConfigError, InputError
+
+
+class SoftClusters(NamedTuple):
+    """Result of ``soft_kmeans``."""
+
+    labels: np.ndarray
+    """(T,) int64 in [0, K), most probable cluster, ids renumbered 0.. in order of use."""
+    probabilities: np.ndarray
+    """(T, K) float64, rows sum to 1 (columns in the renumbered order, unused ones last)."""
+
+
+def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: int = 10, floor: float = 1e-9) -> np.ndarray:
+    """Scaled eigenvectors u_2..u_e of the normalised Laplacian of W.
+
+    Parameters
+    ----------
+    W : (T, T) symmetric non-negative affinity (sparse or dense).
+    num_eigenvectors : e; rows get e − 1 coordinates (fewer when T < e).
+    floor : eigenvalues are clipped below at ``floor`` for the scaling (disconnected
+        graphs have several zero eigenvalues).
+
+    Returns
+    -------
+    (T, min(e, T) − 1) float64 embedding.
+    """
+    T = W.shape[0]
+    if W.shape != (T, T) or T < 2:
+        raise InputError(f"affinity must be square with at least 2 rows, got {W.shape}")
+    W = scipy.sparse.csr_matrix(W, dtype=np.float64)
+    deg = np.asarray(W.sum(axis=1)).ravel()
+    inv_sqrt = 1.0 / np.sqrt(np.maximum(deg, 1e-12 * max(deg.max(), 1e-300)))
+    A = scipy.sparse.diags(inv_sqrt) @ W @ scipy.sparse.diags(inv_sqrt)
+    A = 0.5 * (A + A.T)
+    e = min(int(num_eigenvectors), T)
+    if e < 2:
+        raise ConfigError(f"num_eigenvectors = {num_eigenvectors} must be >= 2")
+    if T <= 3000 or e >= T - 1:
+        lam, U = scipy.linalg.eigh(np.eye(T) - A.toarray(), subset_by_index=(0, e - 1))
+    else:
+        mu, U = scipy.sparse.linalg.eigsh(A, k=e, which="LA", tol=1e-10)
+        order = np.argsort(-mu)
+        lam, U = 1.0 - mu[order], U[:, order]
+    lam = np.maximum(lam, floor)
+    return U[:, 1:] * np.sqrt(lam[1] / lam[1:])[None, :]
+
+
+def fps_radii(X: np.ndarray, max_centres: int) -> tuple[np.ndarray, np.ndarray]:
+    """Farthest-point centres and covering radii.
+
+    The first centre is the row farthest from the mean; centre k+1 is the row
+    farthest from the first k, and r_k is that distance (the covering radius of
+    k centres).
+
+    Parameters
+    ----------
+    X : (T, e) float array;  max_centres : int, 1 <= max_centres <= T.
+
+    Returns
+    -------
+    centres : (max_centres,) int64 row indices;  radii : (max_centres,) float64, r_1..r_max.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    first = int(np.argmax(np.linalg.norm(X - X.mean(axis=0), axis=1)))
+    centres = [first]
+    dist = np.linalg.norm(X - X[first], axis=1)
+    radii = []
+    for _ in range(max_centres):
+        nxt = int(np.argmax(dist))
+        radii.append(float(dist[nxt]))
+        if len(centres) == max_centres:
+            break
+        centres.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(X - X[nxt], axis=1))
+    return np.asarray(centres, dtype=np.int64), np.asarray(radii)
+
+
+def choose_num_parts(radii: np.ndarray) -> int:
+    """K in [2, len(radii)] maximising r_{K−1}/r_K (first K with r_K = 0 wins); 1 if len < 2."""
+    r = np.asarray(radii, dtype=np.float64)
+    if r.size < 2:
+        return 1
+    zero = np.flatnonzero(r[1:] <= 1e-12 * max(r[0], 1e-300))
+    if zero.size:
+        return int(zero[0]) + 2
+    return int(np.argmax(r[:-1] / r[1:])) + 2
+
+
+def farthest_point_centres(X: np.ndarray, num_parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """K farthest-point centres for a user-given K, refusing a K the rows cannot give.
+
+    Parameters
+    ----------
+    X : (T, e) float array;  num_parts : K >= 1.
+
+    Returns
+    -------
+    centres : (K,) int64 row indices;  radii : (K,) float64 covering radii.
+
+    Raises
+    ------
+    ConfigError
+        K > T, or the rows take fewer than K distinct positions.
+    """
+    T = np.asarray(X).shape[0]
+    K = int(num_parts)
+    if K < 1 or K > T:
+        raise ConfigError(f"num_parts = {num_parts} must lie in [1, {T}] (the number of segments)")
+    centres, radii = fps_radii(X, K)
+    tiny = 1e-12 * max(radii[0], 1e-300)
+    if K >= 2 and radii[K - 2] <= tiny:
+        distinct = int(np.flatnonzero(radii <= tiny)[0]) + 1
+        raise ConfigError(
+            f"num_parts = {K} is more than the embedding can separate: its segments take only {distinct} distinct positions"
+        )
+    return centres, radii
+
+
+def soft_kmeans(X: np.ndarray, initial_centres: np.ndarray, seed: int = 0) -> SoftClusters:
+    """Spherical Gaussian-mixture (soft, isotropic k-means) clustering from given centres.
+
+    Parameters
+    ----------
+    X : (T, e) float array;  initial_centres : (K, e) float array;  seed : int.
+
+    Returns
+    -------
+    SoftClusters
+    """
+    X = np.asarray(X, dtype=np.float64)
+    C = np.asarray(initial_centres, dtype=np.float64)
+    K = C.shape[0]
+    if K == 1:
+        return SoftClusters(np.zeros(X.shape[0], dtype=np.int64), np.ones((X.shape[0], 1)))
+    scale = np.sqrt(np.mean(np.sum((X - X.mean(axis=0)) ** 2, axis=1)))
+    scale = scale if scale > 0 else 1.0
+    gmm = GaussianMixture(
+        n_components=K, covariance_type="spherical", means_init=C / scale, reg_covar=1e-6, random_state=seed
+    )
+    gmm.fit(X / scale)
+    prob = gmm.predict_proba(X / scale)
+    raw = np.argmax(prob, axis=1)
+    used = np.unique(raw)
+    order = np.concatenate([used, np.setdiff1d(np.arange(K), used)])
+    labels = np.searchsorted(used, raw).astype(np.int64)
+    return SoftClusters(labels=labels, probabilities=prob[:, order])
