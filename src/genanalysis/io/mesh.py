@@ -1,7 +1,9 @@
-"""Generic mesh and point-cloud files: OBJ, OFF, STL (trimesh) and PLY (plyfile).
+"""Generic mesh and point-cloud files: OFF, STL (trimesh), PLY (plyfile) and OBJ.
 
-Vertex and face order are kept exactly as in the file (``process=False``), so
-per-face or per-vertex label files written for the original file stay aligned.
+Vertex and face order are kept exactly as in the file (trimesh with
+``process=False``), so per-face or per-vertex label files written for the
+original file stay aligned. OBJ is parsed here (``v`` and ``f`` lines only):
+trimesh's OBJ loader splits vertices by texture coordinates, which renumbers them.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from genanalysis.errors import InputError
-from genanalysis.io._parse import check_faces, check_points, require_file, to_int_labels
+from genanalysis.io._parse import check_faces, check_points, read_text, require_file, to_int_labels
 from genanalysis.io.shape import Shape
 
 #: file suffixes :func:`read_mesh` reads.
@@ -42,7 +44,50 @@ def read_mesh(path: str | Path, shape_id: str | None = None) -> Shape:
         raise InputError("empty mesh file", path)
     if suffix == ".ply":
         return _read_ply(path, shape_id or path.stem)
+    if suffix == ".obj":
+        return _read_obj(path, shape_id or path.stem)
     return _read_trimesh(path, shape_id or path.stem)
+
+
+def _read_obj(path: Path, shape_id: str) -> Shape:
+    """``v x y z`` and ``f a[/t[/n]] ...`` lines (1-based or negative indices; polygons fan-triangulated)."""
+    text = read_text(path, "OBJ file")
+    verts: list[list[str]] = []
+    tris: list[tuple[int, int, int]] = []
+    owner: list[int] = []
+    num_poly = 0
+    for lineno, line in enumerate(text.splitlines(), 1):
+        if not line.startswith(("v ", "v\t", "f ", "f\t")):
+            continue
+        tok = line.split()
+        if tok[0] == "v":
+            if len(tok) < 4:
+                raise InputError(f"line {lineno}: a vertex needs 3 coordinates", path)
+            verts.append(tok[1:4])
+            continue
+        try:
+            idx = [int(t.split("/")[0]) for t in tok[1:]]
+        except ValueError:
+            raise InputError(f"line {lineno}: bad face index", path) from None
+        if len(idx) < 3 or 0 in idx:
+            raise InputError(f"line {lineno}: a face needs 3 or more non-zero indices", path)
+        idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
+        for k in range(1, len(idx) - 1):
+            tris.append((idx[0], idx[k], idx[k + 1]))
+            owner.append(num_poly)
+        num_poly += 1
+    if not verts:
+        raise InputError("no vertices (empty or unparsable OBJ file)", path)
+    try:
+        points = np.array(verts, dtype=np.float64)
+    except ValueError:
+        raise InputError("vertex coordinate is not a number", path) from None
+    points = check_points(points, path, "vertex coordinates")
+    if not tris:
+        raise InputError("no faces", path)
+    faces = check_faces(np.array(tris, dtype=np.int64), len(points), path)
+    extra = {} if len(tris) == num_poly else {"polygon_of_face": np.array(owner, dtype=np.int64)}
+    return Shape(id=shape_id, points=points, faces=faces, source=str(path), format="mesh", extra=extra)
 
 
 def _read_trimesh(path: Path, shape_id: str) -> Shape:
