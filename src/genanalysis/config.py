@@ -178,6 +178,8 @@ class AnalysisConfig:
     num_fields: int = 20
     generalized: bool = False
     """Solve H v = lambda M^T M v instead of H v = lambda v."""
+    fit_penalty: float = 1e-3
+    """Penalty on the symmetric traceless part of the local affine fits (0: plain least squares)."""
 
 
 @dataclass
@@ -202,6 +204,8 @@ class SegmentConfig:
     """None: chosen automatically."""
     tangent_cue: bool = True
     """False: the No-TanAnal ablation."""
+    max_parts: int = 10
+    """Largest number of parts considered when num_parts is None."""
 
 
 @dataclass

@@ -16,6 +16,11 @@ makes it scale-invariant) completes A in the most rigid way: the missing column
 is filled with the rotation and isotropic scale seen in the tangent plane, and
 has no effect where the neighbourhood spans 3D and μ is small.  A tiny ridge
 keeps collinear and single-point neighbourhoods finite.
+
+Default μ = 1e-3 (``bench/analysis.py``): on flat box faces a similarity field
+then gives D ≈ 1e-6 (μ = 0: ≈ 0.1 of the field), and on the AAAP two-box family
+(rounded boxes, stretch and shear fields, AAAP μ = 0.01) it keeps the across/within
+ratio of D near that of the plain fit, where μ = 1e-2 lowers it.
 """
 
 from __future__ import annotations
@@ -78,7 +83,7 @@ def local_affine_fits(
     points: np.ndarray,
     fields: np.ndarray,
     neighbors: np.ndarray,
-    sym_penalty: float = 1e-2,
+    sym_penalty: float = 1e-3,
     ridge: float = 1e-8,
     include_self: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -132,7 +137,7 @@ def affine_fit_distance(
     fields: np.ndarray,
     eigenvalues: np.ndarray,
     neighbors: np.ndarray,
-    sym_penalty: float = 1e-2,
+    sym_penalty: float = 1e-3,
     ridge: float = 1e-8,
     rel_floor: float = 1e-6,
     include_self: bool = True,
