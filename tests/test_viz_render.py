@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from genanalysis.errors import InputError, WorkspaceError
-from genanalysis.viz.colors import MISSING, PALETTE, label_colors, scalar_colors, transfer_colors, xyz_colors
+from genanalysis.viz.colors import MISSING, PALETTE, carry_colors, label_colors, scalar_colors, xyz_colors
 from genanalysis.viz.curves import read_train_log, render_curves
 from genanalysis.viz.render import (View, collection_view, decimate_for_display, eye_direction, render_mesh,
                                     render_points, render_vectors, save_png, to_display, view_for)
@@ -51,27 +51,28 @@ def test_xyz_colors_map_box_corners_to_cube_corners():
     np.testing.assert_allclose(c, [[0, 0, 0], [1, 1, 1], [0.5, 0.5, 0.5], [1, 0, 0.5]])
 
 
-def test_transfer_colors_identity_and_bruteforce():
+def test_carry_colors_identity_and_bruteforce():
     rng = np.random.default_rng(1)
     rgb = rng.random((50, 3))
-    out, covered = transfer_colors(rgb, np.arange(50), 50)
+    pts = rng.normal(size=(50, 3))
+    out, covered = carry_colors(rgb, pts, pts)
     np.testing.assert_allclose(out.rgb, rgb)
     assert covered.all()
-    nearest = rng.integers(0, 30, 50)
-    w = rng.random(50)
-    out, covered = transfer_colors(rgb, nearest, 40, w)
-    for j in range(40):  # float64 loop reference
-        src = np.flatnonzero(nearest == j)
-        if len(src) == 0:
+    carried = rng.uniform(-1, 0, (50, 3))  # everything lands in one corner of the target
+    target = rng.uniform(-1, 1, (80, 3))
+    out, covered = carry_colors(rgb, carried, target, max_distance=0.3)
+    for j in range(80):  # float64 loop reference
+        d = np.sqrt(((carried - target[j]) ** 2).sum(axis=1))
+        if d.min() > 0.3:
             assert not covered[j]
             np.testing.assert_array_equal(out.rgb[j], MISSING)
         else:
-            ref = sum((w[i] + 1e-12) * rgb[i] for i in src) / sum(w[i] + 1e-12 for i in src)
-            np.testing.assert_allclose(out.rgb[j], ref, rtol=1e-9)
-    with pytest.raises(InputError, match=r"\[0, 10\)"):
-        transfer_colors(rgb, nearest, 10)
-    with pytest.raises(InputError, match="integers"):
-        transfer_colors(rgb, nearest.astype(float), 40)
+            assert covered[j]
+            np.testing.assert_array_equal(out.rgb[j], rgb[np.argmin(d)])
+    assert 0 < covered.sum() < 80
+    assert (target[covered] < 0.31).all()
+    with pytest.raises(InputError, match=r"carried points must be \(50, 3\)"):
+        carry_colors(rgb, carried[:5], target)
 
 
 # ------------------------------------------------------------------- views
@@ -138,14 +139,17 @@ def test_render_mesh_shading_faces_and_decimation():
     assert orange.sum() > 500 and green.sum() > 500
     assert np.argwhere(orange)[:, 0].mean() < np.argwhere(green)[:, 0].mean()  # y up: orange on top
     v2, f2, birth = decimate_for_display(sphere.vertices, f, 500)
-    assert 0 < len(f2) <= 500 and birth.shape == (len(f2),) and birth.max() < len(f)
-    assert f2.max() < len(v2)
+    assert 100 < len(f2) <= 550 and birth.shape == (len(f2),) and len(np.unique(birth)) == len(birth)
+    assert f2.max() < len(v2) and (np.sort(f2, axis=1)[:, :2] != np.sort(f2, axis=1)[:, 1:]).all()
+    np.testing.assert_allclose(np.linalg.norm(v2, axis=1), 0.8, atol=0.05)  # still the sphere
+    # the birth face of each output face lies where the output face is
+    d = np.linalg.norm(v2[f2].mean(axis=1) - sphere.vertices[f[birth]].mean(axis=1), axis=1)
+    assert d.max() < 0.2
     small = render_mesh(sphere.vertices, f, view, col, max_faces=500)
     assert ((small[..., 0] > 80) & (small[..., 2] < 40)).sum() > 500
-    # a non-manifold edge (three faces on one edge) is left alone
     tri_v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, -1, 0.0]])
     tri_f = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4]])
-    assert decimate_for_display(tri_v, tri_f, 1)[1].shape == (3, 3)
+    assert decimate_for_display(tri_v, tri_f, 3)[1].shape == (3, 3)  # small meshes are kept
     with pytest.raises(InputError, match="face indices"):
         render_mesh(tri_v, tri_f + 10, view)
 

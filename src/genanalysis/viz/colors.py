@@ -112,39 +112,49 @@ def xyz_colors(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Coloring:
     return Coloring(np.clip((points - lo) / span, 0.0, 1.0))
 
 
-def transfer_colors(rgb: np.ndarray, nearest: np.ndarray, n_target: int,
-                    weight: np.ndarray | None = None) -> tuple[Coloring, np.ndarray]:
-    """Carry source colours to the target samples through a match.
+def carry_colors(rgb: np.ndarray, carried: np.ndarray, target: np.ndarray,
+                 max_distance: float | None = None) -> tuple[Coloring, np.ndarray]:
+    """Carry source colours to the target's own samples through a match.
 
-    Each target sample j takes the (weighted) mean colour of the source samples i
-    with ``nearest[i] == j``; target samples no source sample reaches are grey.
+    Source sample i was carried to ``carried[i]`` on the target; each target sample
+    takes the colour of the carried point nearest to it, or grey when that point is
+    farther than ``max_distance`` (the part of the target no source sample reached).
 
     Parameters
     ----------
     rgb : (n, 3) float array
         Colours of the source samples.
-    nearest : (n,) integer array
-        Index of the target sample matched to each source sample, in [0, n_target).
-    n_target : int
-        Number of target samples.
-    weight : (n,) float array, optional
-        Confidence per source sample (default: all 1).
+    carried : (n, 3) float array
+        Where the match puts each source sample on the target.
+    target : (m, 3) float array
+        The target's samples.
+    max_distance : float, optional
+        Default: 3 times the median distance between a target sample and its
+        nearest other target sample.
 
     Returns
     -------
-    (Coloring with rgb (n_target, 3), covered: (n_target,) bool)
+    (Coloring with rgb (m, 3), covered: (m,) bool)
     """
+    from scipy.spatial import cKDTree
+
     rgb = np.asarray(rgb, dtype=np.float64)
-    nearest = np.asarray(nearest)
-    if nearest.shape != (len(rgb),) or not np.issubdtype(nearest.dtype, np.integer):
-        raise InputError(f"nearest must be ({len(rgb)},) integers, got shape {nearest.shape} dtype {nearest.dtype}")
-    if len(nearest) and (nearest.min() < 0 or nearest.max() >= n_target):
-        raise InputError(f"nearest indices must lie in [0, {n_target}), got [{nearest.min()}, {nearest.max()}]")
-    w = np.ones(len(rgb)) if weight is None else np.clip(np.nan_to_num(np.asarray(weight, np.float64)), 0, None)
-    w = w + 1e-12  # a sample reached only by zero-weight sources still takes their colour
-    total = np.bincount(nearest, weights=w, minlength=n_target)
-    out = np.stack([np.bincount(nearest, weights=w * rgb[:, c], minlength=n_target) for c in range(3)], axis=1)
-    covered = total > 0
-    out[covered] /= total[covered, None]
-    out[~covered] = MISSING
+    carried = np.asarray(carried, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    if carried.ndim != 2 or carried.shape != (len(rgb), 3):
+        raise InputError(f"carried points must be ({len(rgb)}, 3), got shape {carried.shape}")
+    if target.ndim != 2 or target.shape[1] != 3:
+        raise InputError(f"target points must be (m, 3), got shape {target.shape}")
+    out = np.tile(MISSING, (len(target), 1))
+    if len(carried) == 0 or len(target) == 0:
+        return Coloring(out), np.zeros(len(target), dtype=bool)
+    if max_distance is None:
+        if len(target) > 1:
+            spacing, _ = cKDTree(target).query(target, k=2)
+            max_distance = 3.0 * float(np.median(spacing[:, 1]))
+        else:
+            max_distance = np.inf
+    d, i = cKDTree(carried).query(target)
+    covered = d <= max_distance
+    out[covered] = rgb[i[covered]]
     return Coloring(out), covered

@@ -15,7 +15,7 @@ import numpy as np
 
 from genanalysis.errors import InputError, WorkspaceError
 from genanalysis.viz import data
-from genanalysis.viz.colors import label_colors, scalar_colors, transfer_colors, xyz_colors
+from genanalysis.viz.colors import carry_colors, label_colors, scalar_colors, xyz_colors
 from genanalysis.viz.render import View, collection_view, render_mesh, render_points, render_vectors, save_png
 from genanalysis.workspace import Workspace
 
@@ -90,9 +90,9 @@ def correspondence_images(ws: Workspace, source: str, target: str, view: View) -
     """Source samples coloured by normalised xyz (box of the view), the same colours
     carried to the target through the match, and the source coloured by weight.
 
-    The target panel shows the target's own analysis samples, each with the mean
-    colour of the source samples whose nearest target sample it is (grey where
-    none is); without the target's analysis, the matched points themselves.
+    The target panel shows the target's own analysis samples, each with the colour
+    of the nearest matched point (grey where no source sample arrived nearby,
+    :func:`carry_colors`); without the target's analysis, the matched points themselves.
     """
     m = data.read_match(ws, source, target)
     c = np.asarray(view.center)
@@ -101,10 +101,7 @@ def correspondence_images(ws: Workspace, source: str, target: str, view: View) -
     coverage = float("nan")
     if ws.analysis(target).exists():
         tpts = data.read_analysis(ws, target).points
-        if len(m.nearest) and m.nearest.max() >= len(tpts):
-            raise WorkspaceError(f"nearest index {m.nearest.max()} beyond the {len(tpts)} samples of {target}",
-                                 ws.match(source, target))
-        trgb, covered = transfer_colors(rgb.rgb, m.nearest, len(tpts), m.weight)
+        trgb, covered = carry_colors(rgb.rgb, m.target_points, tpts)
         coverage = float(covered.mean()) if len(covered) else float("nan")
         tgt = render_points(tpts, view, trgb, title=f"{target} (target)")
     else:

@@ -187,33 +187,46 @@ def render_points(points: np.ndarray, view: View, colors: Coloring | np.ndarray 
     return _to_image(fig)
 
 
-def _edge_manifold(faces: np.ndarray) -> bool:
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    return bool(counts.max(initial=0) <= 2)
+def _cluster(vertices: np.ndarray, faces: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lo = vertices.min(axis=0)
+    cell = max(float((vertices.max(axis=0) - lo).max()), 1e-12) / cells
+    q = np.floor((vertices - lo) / cell).astype(np.int64)
+    _, cluster = np.unique(q[:, 0] * (cells + 1) ** 2 + q[:, 1] * (cells + 1) + q[:, 2], return_inverse=True)
+    cluster = cluster.reshape(-1)
+    counts = np.bincount(cluster)
+    v = np.stack([np.bincount(cluster, weights=vertices[:, c]) for c in range(3)], axis=1) / counts[:, None]
+    f = cluster[faces]
+    keep = np.flatnonzero((f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0]))
+    _, first = np.unique(np.sort(f[keep], axis=1), axis=0, return_index=True)
+    birth = keep[np.sort(first)]
+    return v, f[birth], birth
 
 
 def decimate_for_display(vertices: np.ndarray, faces: np.ndarray,
                          max_faces: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fewer faces for a picture (libigl edge collapse) when the mesh is edge-manifold.
+    """At most about ``max_faces`` faces for a picture, by vertex clustering on a grid.
+
+    Vertices in one grid cell merge into their mean; collapsed and duplicate faces
+    are dropped; the grid is refined until the count fits. (libigl's edge collapse
+    gives nicer meshes but took 1.2 s on 82k faces here, longer than drawing them
+    all; clustering takes a few tens of ms and accepts non-manifold meshes.)
 
     Returns
     -------
     (vertices (v, 3) float64, faces (f, 3) int64, birth (f,) int64 index of the
     input face each output face comes from, to carry face colours).
     """
-    if len(faces) <= max_faces or not _edge_manifold(faces):
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) <= max_faces:
         return vertices, faces, np.arange(len(faces))
-    import igl
-
-    try:
-        v, f, birth, _ = igl.decimate(np.asfortranarray(vertices, dtype=np.float64),
-                                      np.asfortranarray(faces, dtype=np.int32), int(max_faces))
-    except (RuntimeError, ValueError):
-        return vertices, faces, np.arange(len(faces))
-    if len(f) == 0:
-        return vertices, faces, np.arange(len(faces))
-    return np.asarray(v), np.asarray(f, dtype=np.int64), np.asarray(birth, dtype=np.int64)
+    cells = max(int(np.sqrt(max_faces / 2.0) * 1.5), 2)
+    for _ in range(6):
+        v, f, birth = _cluster(vertices, faces, cells)
+        if len(f) <= max_faces * 1.1:
+            return v, f, birth
+        cells = max(int(cells * np.sqrt(max_faces / len(f)) * 0.95), 2)
+    return v, f, birth
 
 
 def render_mesh(vertices: np.ndarray, faces: np.ndarray, view: View,
@@ -229,7 +242,7 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, view: View,
     colors : Coloring or (f, 3) float array, optional
         Colour per face (default: one neutral colour).
     max_faces : int
-        Larger edge-manifold meshes are decimated to about this many faces first.
+        Larger meshes are simplified to about this many faces first (:func:`decimate_for_display`).
     title : str, optional
 
     Returns
@@ -255,8 +268,8 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, view: View,
         light = eye_direction(view) + np.array([0.0, 0.0, 0.6])
         light /= np.linalg.norm(light)
         shade = 0.3 + 0.7 * np.abs(n @ light)
-        ax.add_collection3d(Poly3DCollection(tri, facecolors=np.clip(rgb * shade[:, None], 0, 1),
-                                             edgecolors="none", linewidths=0))
+        fc = np.clip(rgb * shade[:, None], 0, 1)  # edges in the face colour hide anti-aliasing seams
+        ax.add_collection3d(Poly3DCollection(tri, facecolors=fc, edgecolors=fc, linewidths=0.3))
     return _to_image(fig)
 
 

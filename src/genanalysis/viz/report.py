@@ -170,7 +170,7 @@ def _correspondences(ctx: _Ctx, max_pairs: int) -> tuple[str, bool]:
             ctx.notes.append(str(err))
             continue
         base = f"pair_{k:03d}_{_safe(p.source)}__{_safe(p.target)}"
-        cov = "" if not np.isfinite(im.coverage) else f", {100 * im.coverage:.0f}% of target samples reached"
+        cov = "" if not np.isfinite(im.coverage) else f", {100 * im.coverage:.0f}% of the target reached"
         rows.append(f"<h3>{_e(p.source)} → {_e(p.target)} (mean weight {im.mean_weight:.3f}{_e(cov)})</h3>"
                     '<div class="row">'
                     + _figure(ctx.save(im.source, base + "_src.png"), "source, colour = position", ctx.view.size)
@@ -181,8 +181,8 @@ def _correspondences(ctx: _Ctx, max_pairs: int) -> tuple[str, bool]:
     if not rows:
         return _omitted(ctx, title, anchor, "no match file could be shown"), False
     intro = ("<p>Each shape with its most similar shape (highest mean match weight). Source points are "
-             "coloured by their normalised position; each target sample takes the colour of the source "
-             "samples matched to it (grey: reached by none).</p>")
+             "coloured by their normalised position; each target sample takes the colour of the nearest "
+             "point a source sample was carried to (grey: no source sample arrived nearby).</p>")
     more = (f'<p class="note">Showing {len(rows)} of {len(pairs)} pairs.</p>' if len(pairs) > max_pairs else "")
     return _section(title, intro + more + "\n".join(rows), anchor), True
 
