@@ -50,6 +50,7 @@ def test_full_report_has_every_section_and_only_local_images(full_ws, tmp_path):
     # per-shape IoU of the summary, metrics table, both interpolation rows
     assert "IoU 0.900" in text and "chamfer-l2" in text and "0.00123" in text
     assert "with the regulariser" in text and "without the regulariser" in text
+    assert "t = 0.50" in text  # times from interpolation.json
     assert (out / MARKER).exists()
     # pairs: each shape with its highest-mean-weight partner (weights fall with |a - b|)
     assert "table_00 → table_01" in text and "table_02 → table_01" in text
@@ -163,3 +164,15 @@ def test_report_command_line(full_ws, tmp_path, capsys):
     assert "Shape table_02" in (out / "index.html").read_text()
     assert main(["report", str(full_ws.root), "--out", str(out), "--shape", "zzz"]) == 2
     assert "no shape 'zzz'" in capsys.readouterr().err
+
+
+def test_interpolation_meshes_in_step_order(tmp_path):
+    for name in ("t_010.ply", "t_002.ply", "t_001.ply", "notes.ply", ".t_003.ply.tmp.ply"):
+        (tmp_path / name).write_text("")
+    assert [p.name for p in data.interpolation_meshes(tmp_path)] == ["t_001.ply", "t_002.ply", "t_010.ply",
+                                                                     "notes.ply"]
+    assert data.interpolation_times(tmp_path, 4) is None
+    (tmp_path / "interpolation.json").write_text('{"t": [0, 0.5, 1, 1]}')
+    assert data.interpolation_times(tmp_path, 4) == [0.0, 0.5, 1.0, 1.0]
+    assert data.interpolation_times(tmp_path, 3) is None
+    assert data.interpolation_meshes(tmp_path / "absent") == []

@@ -8,6 +8,7 @@ file is missing or malformed; the report turns that into a note on the page, the
 from __future__ import annotations
 
 import json
+import re
 import struct
 import zipfile
 from pathlib import Path
@@ -216,18 +217,30 @@ def best_pairs(ws: Workspace, ids: list[str]) -> tuple[list[Pair], list[str]]:
 
 
 def interpolation_meshes(folder: Path) -> list[Path]:
-    """The ``<k>.ply`` files of an interpolation folder, in order of k."""
+    """The ``<k>.ply`` (or ``t_<k>.ply``) files of an interpolation folder, in order of k."""
     if not folder.is_dir():
         return []
     files = [p for p in folder.glob("*.ply") if not p.name.startswith(".")]
 
     def key(p: Path):
-        try:
-            return (0, float(p.stem), p.stem)
-        except ValueError:
-            return (1, 0.0, p.stem)
+        m = re.search(r"(\d+)$", p.stem)
+        return (0, int(m.group(1)), p.stem) if m else (1, 0, p.stem)
 
     return sorted(files, key=key)
+
+
+def interpolation_times(folder: Path, count: int) -> list[float] | None:
+    """The t of each mesh from ``interpolation.json`` (when it lists ``count`` of them)."""
+    path = folder / "interpolation.json"
+    if not path.exists():
+        return None
+    try:
+        t = read_json(path).get("t")
+    except (WorkspaceError, AttributeError):
+        return None
+    if isinstance(t, list) and len(t) == count and all(isinstance(x, (int, float)) for x in t):
+        return [float(x) for x in t]
+    return None
 
 
 def interpolation_pairs(base: Path) -> list[str]:

@@ -218,19 +218,22 @@ def _fields(ctx: _Ctx, shape: str | None, sample: int, num_fields: int) -> tuple
 
 def _strip(ctx: _Ctx, folder: Path, prefix: str, max_steps: int) -> str:
     meshes = data.interpolation_meshes(folder)
+    times = data.interpolation_times(folder, len(meshes))
+    captions = [f"t = {t:.2f}" for t in times] if times else [p.stem for p in meshes]
     if len(meshes) > max_steps:
-        meshes = [meshes[i] for i in np.linspace(0, len(meshes) - 1, max_steps).round().astype(int)]
+        keep = np.unique(np.linspace(0, len(meshes) - 1, max_steps).round().astype(int))
+        meshes, captions = [meshes[i] for i in keep], [captions[i] for i in keep]
     size = max(120, ctx.view.size * 2 // 3)
     view = ctx.view._replace(size=size)
     figs = []
-    for k, path in enumerate(meshes):
+    for k, (path, caption) in enumerate(zip(meshes, captions)):
         try:
             v, f = data.read_mesh(path, "interpolation")
         except WorkspaceError as err:
             ctx.notes.append(str(err))
             continue
         figs.append(_figure(ctx.save(render_mesh(v, f, view, max_faces=3000), f"{prefix}_{k:02d}.png"),
-                            path.stem, size))
+                            caption, size))
     return f'<div class="row">{"".join(figs)}</div>'
 
 

@@ -80,7 +80,7 @@ def make_synthetic_workspace(root: str | Path, count: int = 4, n: int = 400, see
     ----------
     root : folder to write (created)
     count : number of shapes
-    n : analysis samples per shape (a multiple of 5 is used: n // 5 per box)
+    n : analysis samples per shape (40% on the top, 15% on each leg)
     seed : seed of the sample parametrisation
     stages : which outputs to write (names as in the default)
     steps : interpolation meshes per strip
@@ -92,9 +92,11 @@ def make_synthetic_workspace(root: str | Path, count: int = 4, n: int = 400, see
     ws = Workspace(root)
     ws.root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    per = max(n // 5, 1)
-    uvw = np.column_stack([rng.integers(0, 6, 5 * per), rng.random(5 * per), rng.random(5 * per)])
-    part_of = np.repeat(np.arange(5), per)
+    per_leg = max(n * 3 // 20, 1)  # 40% of the samples on the top, 15% on each leg
+    counts = [max(n - 4 * per_leg, 1)] + [per_leg] * 4
+    total = sum(counts)
+    uvw = np.column_stack([rng.integers(0, 6, total), rng.random(total), rng.random(total)])
+    part_of = np.repeat(np.arange(5), counts)
     labels = np.minimum(part_of, 1)
     ids = [f"table_{k:02d}" for k in range(count)]
     records, shapes = [], {}
@@ -156,8 +158,12 @@ def make_synthetic_workspace(root: str | Path, count: int = 4, n: int = 400, see
                 if nr:  # without the regulariser: legs thin out in the middle of the path
                     p[4] *= 1 - 0.8 * np.sin(np.pi * t)
                 boxes, _, _ = _normalise(_boxes(*p))
-                with atomic_path(folder / f"{k}.ply") as tmp:
+                # named as `genanalysis interpolate` names them (t_<k>.ply); the comparison as <k>.ply
+                with atomic_path(folder / (f"{k}.ply" if nr else f"t_{k:03d}.ply")) as tmp:
                     _mesh(boxes).export(tmp, file_type="ply")
+            if not nr:
+                atomic_write_json(folder / "interpolation.json",
+                                  {"source": ids[0], "target": ids[-1], "t": np.linspace(0, 1, steps).tolist()})
     if "train" in stages:
         lines = ["step,data,kl,reg,total,lr"]
         for step in range(0, 200, 10):
