@@ -89,7 +89,8 @@ def local_systems(points: np.ndarray, nbhd: Neighborhoods, mu_r: float, mu_s: fl
         rho = np.ones(len(points))
     else:
         raise InputError(f"penalty must be 'relative' or 'absolute', got {penalty!r}", "penalty")
-    G = np.einsum("is,iscb,iscd->ibd", w, E, E)
+    Ew = (E * np.sqrt(w)[:, :, None, None]).reshape(len(points), -1, E.shape[-1])  # (n, 3m, p)
+    G = np.swapaxes(Ew, 1, 2) @ Ew
     G = G + rho[:, None, None] * np.diag(penalty_diagonal(mu_r, mu_s, model))[None]
     h2 = (w * sq).sum() / max(w.sum(), 1.0)
     scale = np.trace(G, axis1=1, axis2=2) / G.shape[1] + h2 + 1e-300
@@ -133,16 +134,19 @@ def aaap_matrices(points: np.ndarray, nbhd: Neighborhoods, mu_r: float = 1.0, mu
     Ks[:, 0, 1:] = -w[:, 1:]
     Ks[:, 1:, 0] = -w[:, 1:]
     Ks[:, np.arange(1, m), np.arange(1, m)] = w[:, 1:]
-    K = np.einsum("ist,cd->isctd", Ks, np.eye(3)).reshape(n, 3 * m, 3 * m)
-    Li = K - np.einsum("ipa,ipb->iab", W, GinvW)
+    K = (Ks[:, :, None, :, None] * np.eye(3)[None, None, :, None, :]).reshape(n, 3 * m, 3 * m)
+    Li = K - np.swapaxes(W, 1, 2) @ GinvW
     Li = 0.5 * (Li + np.swapaxes(Li, 1, 2))
     dof = (3 * index[:, :, None] + np.arange(3)).reshape(n, 3 * m)  # (n, 3m)
     rows = np.broadcast_to(dof[:, :, None], Li.shape).ravel()
     cols = np.broadcast_to(dof[:, None, :], Li.shape).ravel()
     L = sp.coo_matrix((Li.ravel(), (rows, cols)), shape=(3 * n, 3 * n)).tocsr()
-    brow = np.broadcast_to((9 * np.arange(n)[:, None] + np.arange(p))[:, :, None], GinvW.shape).ravel()
+    # B row 9i + b (b < p) holds G_i^{-1} W_i over the dofs of N_i; rows b >= p (ACAP) are empty
+    counts = np.zeros((n, 9), dtype=np.int64)
+    counts[:, :p] = 3 * m
+    indptr = np.concatenate([[0], np.cumsum(counts.ravel())])
     bcol = np.broadcast_to(dof[:, None, :], GinvW.shape).ravel()
-    B = sp.coo_matrix((GinvW.ravel(), (brow, bcol)), shape=(9 * n, 3 * n)).tocsr()
+    B = sp.csr_matrix((GinvW.ravel(), bcol, indptr), shape=(9 * n, 3 * n))
     return AAAPMatrices(L, B, nbhd, rho)
 
 
