@@ -173,4 +173,8 @@ def test_procedural_folder_delegates(tmp_path):
     shape = load(ds.entries[0])
     ref = folder_mod.read_shape(tmp_path / "chairs", ds.entries[0].key)
     np.testing.assert_array_equal(shape.points, ref.points)
+    np.testing.assert_array_equal(shape.labels, ref.labels)
+    assert ds.labels[ds.entries[0].category] == sorted(set().union(*(set(load(e).labels.tolist()) for e in ds)))
     _check_ids(ds)
+    single = scan(folder_mod.mesh_path(tmp_path / "chairs", ds.entries[1].key))   # one file of the folder
+    assert single.format == "procedural" and single.ids() == [ds.entries[1].id]

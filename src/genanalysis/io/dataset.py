@@ -198,8 +198,8 @@ def _check_shape(shape: Shape, entry: Entry) -> None:
 
 # ------------------------------------------------------------------- readers
 def _load_procedural(entry: Entry) -> Shape:
-    folder_mod = _procedural_module(entry.path)
-    return folder_mod.read_shape(Path(entry.path), entry.key)
+    folder = entry.files.get("folder", entry.path)
+    return _procedural_module(folder).read_shape(Path(folder), entry.key)
 
 
 def _load_keypointnet(entry: Entry) -> Shape:
@@ -415,7 +415,9 @@ def _list_procedural(folder: Path) -> Dataset:
     for sid in folder_mod.list_ids(folder):
         item = info.get(str(sid), {})
         cat = item.get("category") or item.get("family") or family
-        entries.append(Entry(safe_id(str(sid)), str(folder), cat, item.get("split"), "procedural", {}, str(sid)))
+        files = {"folder": str(folder), "labels": str(folder_mod.labels_path(folder, sid))}
+        entries.append(Entry(safe_id(str(sid)), str(folder_mod.mesh_path(folder, sid)), cat, item.get("split"),
+                             "procedural", files, str(sid)))
     return Dataset("procedural", str(folder), entries)
 
 
@@ -519,6 +521,5 @@ def _label_values(entry: Entry, cache: dict[str, Any]) -> np.ndarray | None:
             cache[ann_file] = {str(a["model_id"]): a for a in keypointnet.read_annotations(ann_file)}
         return np.unique([k["semantic_id"] for k in cache[ann_file][entry.key]["keypoints"]])
     if fmt == "procedural":
-        shape = load(entry)
-        return None if shape.labels is None else np.unique(shape.labels)
+        return np.unique(read_int_column(entry.files["labels"]))
     return None
