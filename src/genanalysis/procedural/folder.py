@@ -160,7 +160,7 @@ def _read_ints(path: Path, count: int, upper: int, what: str) -> np.ndarray:
 
 
 def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    from plyfile import PlyData
+    from plyfile import PlyData, PlyParseError
 
     try:
         data = PlyData.read(str(path))
@@ -170,7 +170,7 @@ def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
             np.zeros((0, 3), np.int64)
     except FileNotFoundError:
         raise InputError("missing", path) from None
-    except (KeyError, ValueError, IndexError, OSError) as err:
+    except (PlyParseError, KeyError, ValueError, IndexError, OSError) as err:
         raise InputError(f"not a readable triangle-mesh PLY ({err})", path) from None
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise InputError("faces must be triangles", path)
