@@ -133,6 +133,12 @@ def test_generic_mesh_folder(tmp_path):
     _check_ids(ds)
     box = load(ds.get("chairs_a_b"))
     assert box.faces.shape == (12, 3) and box.category == "chairs"
+    # the same stem twice (and a name that sanitises to the same id): ids stay unique
+    trimesh.creation.box().export(tmp_path / "ball.obj")
+    trimesh.creation.box().export(tmp_path / "chairs" / "a_b.obj")
+    ds = scan(tmp_path)
+    _check_ids(ds)
+    assert {"ball.obj", "ball.off"} <= set(ds.ids()) and len(ds) == 5
 
 
 def test_bad_file_in_folder_does_not_stop_scan(data_root, tmp_path):

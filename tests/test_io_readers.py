@@ -66,6 +66,8 @@ def test_shapenetpart_split_lists(data_root):
     pairs = Counter(tuple(v) for v in dups.values())
     assert pairs == {("train", "test"): 23, ("train", "val"): 9, ("val", "test"): 3}
     assert all(splits[k] == ("test" if "test" in v else "val") for k, v in dups.items())
+    models = Counter(k.split("/")[1] for k in splits)
+    assert sum(1 for c in models.values() if c > 1) == 2     # README: 2 model ids under two synsets
     for synset, model, *_, split in SNP_TABLE.values():
         assert splits[f"{synset}/{model}"] == split
     # the normal layout carries the same official lists

@@ -51,16 +51,23 @@ def region_membership(points: np.ndarray, regions: list[np.ndarray], tol: float 
     regions : R arrays (k_r, 3) float
     tol : distance bound (input units)
     """
+    return _match_regions(points, regions, tol)[0]
+
+
+def _match_regions(points: np.ndarray, regions: list[np.ndarray], tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(membership (n, R) bool, number of region points farther than ``tol`` per region (R,))."""
     from scipy.spatial import cKDTree
 
     tree = cKDTree(points)
     member = np.zeros((len(points), len(regions)), dtype=bool)
+    unmatched = np.zeros(len(regions), dtype=np.int64)
     for r, region in enumerate(regions):
         if len(region) == 0:
             continue
         dist, idx = tree.query(region, k=1)
         member[idx[dist <= tol], r] = True
-    return member
+        unmatched[r] = int((dist > tol).sum())
+    return member, unmatched
 
 
 def labels_from_membership(member: np.ndarray) -> np.ndarray:
@@ -91,11 +98,7 @@ def read_bsrc(object_dir: str | Path, category: str | None = None, shape_id: str
     if not files:
         raise InputError("no cropped_<region>.ply region files beside obj_pcd.ply", object_dir)
     regions = [read_mesh(f).points for f in files]
-    member = region_membership(shape.points, regions, tol)
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(shape.points)
-    unmatched = np.array([int((tree.query(r, k=1)[0] > tol).sum()) for r in regions])
+    member, unmatched = _match_regions(shape.points, regions, tol)
     names = [region_name(f) for f in files]
     shape.labels = labels_from_membership(member)
     shape.label_names = dict(enumerate(names))

@@ -433,7 +433,21 @@ def _list_generic(root: Path) -> Dataset:
             continue
         cat = str(rel.parent) if rel.parent != Path(".") else None
         entries.append(Entry(safe_id(str(rel.with_suffix(""))), str(f), cat, None, fmt))
-    return Dataset("mesh", str(root), entries)
+    return Dataset("mesh", str(root), _dedupe(entries, root))
+
+
+def _dedupe(entries: list[Entry], root: Path) -> list[Entry]:
+    """Make ids unique: colliding ids keep their suffix (``a.obj``, ``a.off``), then get ``_2``, ``_3`` ..."""
+    counts = Counter(e.id for e in entries)
+    out, used = [], set()
+    for e in entries:
+        new = e.id if counts[e.id] == 1 else safe_id(str(Path(e.path).relative_to(root)))
+        base, k = new, 2
+        while new in used:
+            new, k = f"{base}_{k}", k + 1
+        used.add(new)
+        out.append(replace(e, id=new) if new != e.id else e)
+    return out
 
 
 def _scan_file(path: Path) -> Dataset:
