@@ -10,6 +10,7 @@ when the procedural module is not available). "total" is repair + normalise +
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -24,34 +25,45 @@ from genanalysis.sdf.sampling import near_surface_count, query_points
 
 
 def procedural_chair(tmp: Path) -> tuple[str, np.ndarray, np.ndarray]:
+    from genanalysis.io import load, scan
     from genanalysis.procedural.make import make_shapes
 
-    make_shapes("chair", 1, 0, tmp)
-    path = sorted(p for p in tmp.rglob("*") if p.suffix in (".obj", ".off", ".ply"))[0]
-    shape = read_mesh(path)
-    return f"procedural chair ({path.name})", shape.points, shape.faces
+    make_shapes("chair", 1, 0, tmp, progress=False)
+    shape = load(scan(tmp).entries[0])
+    return f"procedural chair ({shape.id})", shape.points, shape.faces
 
 
-def time_shape(vertices: np.ndarray, faces: np.ndarray, cfg: DataConfig, repeats: int) -> dict[str, float]:
-    times: dict[str, list[float]] = {"surface sampling": [], "signed distance": [], "total": []}
+class Clock:
+    """Wall and CPU (all threads of this process) seconds of a block."""
+
+    def __enter__(self) -> "Clock":
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall, self.cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
+
+
+def time_shape(vertices: np.ndarray, faces: np.ndarray, cfg: DataConfig, repeats: int) -> dict[str, tuple[float, float]]:
+    times: dict[str, list[tuple[float, float]]] = {"surface sampling": [], "signed distance": [], "total": []}
     for r in range(repeats):
         rng = np.random.default_rng(r)
-        t0 = time.perf_counter()
-        v = normalize(vertices, normalization(vertices, cfg.margin))
-        fixed = repair_mesh(v, faces, repair=cfg.repair, rng=rng)
-        sample_sdf_mesh(fixed.vertices, fixed.faces, cfg, rng)
-        times["total"].append(time.perf_counter() - t0)
+        with Clock() as c:
+            v = normalize(vertices, normalization(vertices, cfg.margin))
+            fixed = repair_mesh(v, faces, repair=cfg.repair, rng=rng)
+            sample_sdf_mesh(fixed.vertices, fixed.faces, cfg, rng)
+        times["total"].append((c.wall, c.cpu))
         # the same two steps, timed on their own
-        t0 = time.perf_counter()
-        surface_samples(fixed.vertices, fixed.faces, cfg.num_surface, rng)
-        anchors, _ = surface_samples(fixed.vertices, fixed.faces, near_surface_count(cfg.num_samples, cfg.near_fraction),
-                                     rng)
-        times["surface sampling"].append(time.perf_counter() - t0)
+        with Clock() as c:
+            surface_samples(fixed.vertices, fixed.faces, cfg.num_surface, rng)
+            anchors, _ = surface_samples(fixed.vertices, fixed.faces,
+                                         near_surface_count(cfg.num_samples, cfg.near_fraction), rng)
+        times["surface sampling"].append((c.wall, c.cpu))
         points = query_points(anchors, cfg.num_samples, cfg.near_fraction, cfg.noise_variances, rng)
-        t0 = time.perf_counter()
-        mesh_signed_distance(points, fixed.vertices, fixed.faces)
-        times["signed distance"].append(time.perf_counter() - t0)
-    return {k: float(np.median(v)) for k, v in times.items()}
+        with Clock() as c:
+            mesh_signed_distance(points, fixed.vertices, fixed.faces)
+        times["signed distance"].append((c.wall, c.cpu))
+    return {k: (float(np.median([w for w, _ in v])), float(np.median([u for _, u in v]))) for k, v in times.items()}
 
 
 def main() -> None:
@@ -76,13 +88,15 @@ def main() -> None:
         shapes.append(("COSEG Large-Chairs 101.off", coseg.points, coseg.faces))
 
     print(f"SDF sampling, {args.samples} samples + {cfg.num_surface} surface points per shape, "
-          f"median of {args.repeats} runs (seconds)")
-    header = f"{'shape':34s} {'faces':>7s} {'surface sampling':>17s} {'signed distance':>16s} {'total':>7s}"
+          f"median of {args.repeats} runs, seconds as wall / CPU (CPU: all threads; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    header = f"{'shape':32s} {'faces':>6s} {'surface sampling':>17s} {'signed distance':>16s} {'total':>13s}"
     print(header)
     print("-" * len(header))
     for name, v, f in shapes:
         t = time_shape(v, f, cfg, args.repeats)
-        print(f"{name:34s} {len(f):7d} {t['surface sampling']:17.3f} {t['signed distance']:16.3f} {t['total']:7.3f}")
+        cells = [f"{t[k][0]:.2f} / {t[k][1]:.2f}" for k in ("surface sampling", "signed distance", "total")]
+        print(f"{name:32s} {len(f):6d} {cells[0]:>17s} {cells[1]:>16s} {cells[2]:>13s}")
 
 
 if __name__ == "__main__":

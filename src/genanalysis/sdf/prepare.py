@@ -121,6 +121,8 @@ def _record(entry: Any, shape: Shape, prepared: PreparedShape) -> dict[str, Any]
         "category": entry.category if entry.category is not None else shape.category,
         "split": None,
         "official_split": entry.split,
+        "key": getattr(entry, "key", None),
+        "files": {k: str(v) for k, v in (getattr(entry, "files", None) or {}).items()},
         "center": [float(c) for c in prepared.norm.center],
         "scale": float(prepared.norm.scale),
         "kind": "mesh" if shape.is_mesh else "pointcloud",
@@ -199,11 +201,20 @@ def resolve_data(data: str, ws: Workspace, cfg: Config, force: bool = False) -> 
     if count < 1:
         raise InputError(f"count in {data!r} must be positive")
     folder = ws.builtin_data(family)
-    if force or not folder.is_dir() or not any(folder.iterdir()):
+    if force or not _same_procedural(folder, family, count, cfg.data.seed):
         from genanalysis.procedural.make import make_shapes
 
-        make_shapes(family, count, cfg.data.seed, folder)
+        make_shapes(family, count, cfg.data.seed, folder, progress=False)
     return folder
+
+
+def _same_procedural(folder: Path, family: str, count: int, seed: int) -> bool:
+    """Whether ``folder`` already holds the procedural shapes (family, count, seed) asked for."""
+    try:
+        data = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and (data.get("family"), data.get("count"), data.get("seed")) == (family, count, seed)
 
 
 def assign_splits(records: list[dict[str, Any]], test_count: int) -> None:
