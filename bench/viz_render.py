@@ -4,7 +4,7 @@
 
 Renders: points (2000 samples, labels), a real COSEG mesh (all faces, and
 decimated to 6000), a marching-cubes-like mesh of ~80k faces (decimated),
-vector field (2000 samples, 150 arrows); then a report of an 8-shape synthetic
+vector field (2000 samples, 120 arrows); then a report of an 8-shape synthetic
 workspace.
 """
 
@@ -55,7 +55,7 @@ def main() -> None:
         (f"mesh COSEG chair 0, {len(chair.faces)} faces", lambda: render_mesh(v, chair.faces, view,
                                                                                max_faces=10 ** 9)),
         (f"mesh {len(blob.faces)} faces -> 6000 (decimated)", lambda: render_mesh(blob.vertices, blob.faces, view)),
-        ("vectors, 2000 points, 150 arrows", lambda: render_vectors(pts, rng.normal(size=pts.shape), view)),
+        ("vectors, 2000 points, 120 arrows", lambda: render_vectors(pts, rng.normal(size=pts.shape), view)),
     ]
     for name, fn in rows:
         print(f"{name:48s} {_time(fn, args.repeat):6.3f} s")

@@ -100,7 +100,8 @@ def test_malformed_files_become_notes_and_ids_are_escaped(tmp_path):
         assert (r.index.parent / s).exists()
 
 
-def test_report_refuses_foreign_folder_and_replaces_its_own(full_ws, tmp_path):
+def test_report_refuses_foreign_folder_and_replaces_its_own(tmp_path):
+    full_ws = make_synthetic_workspace(tmp_path / "ws", stages=("samples",), **SMALL)
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("keep")
@@ -113,7 +114,7 @@ def test_report_refuses_foreign_folder_and_replaces_its_own(full_ws, tmp_path):
     r = report_stage(full_ws.root, out, size=96, max_shapes=2)
     assert not (out / "img" / "stale.png").exists()
     assert "Showing the first 2 of 3 shapes" in r.index.read_text()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "rep"]  # no temporary folders left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "rep", "ws"]  # no temporary folders left
     with pytest.raises(WorkspaceError, match="not a workspace folder"):
         report_stage(tmp_path / "nope")
     with pytest.raises(WorkspaceError, match="--compare"):
@@ -158,8 +159,8 @@ def test_render_command_writes_png_or_names_the_missing_output(full_ws, tmp_path
 
 def test_report_command_line(full_ws, tmp_path, capsys):
     out = tmp_path / "r"
-    assert main(["report", str(full_ws.root), "--out", str(out), "--size", "96", "--shape", "table_02",
-                 "--sample", "3"]) == 0
+    assert main(["report", str(full_ws.root), "--out", str(out), "--size", "64", "--shape", "table_02",
+                 "--sample", "3", "--max-shapes", "1"]) == 0
     assert "6 sections" in capsys.readouterr().out
     assert "Shape table_02" in (out / "index.html").read_text()
     assert main(["report", str(full_ws.root), "--out", str(out), "--shape", "zzz"]) == 2

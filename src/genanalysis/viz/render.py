@@ -274,8 +274,8 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, view: View,
 
 
 def render_vectors(points: np.ndarray, vectors: np.ndarray, view: View,
-                   colors: Coloring | np.ndarray | None = None, *, max_arrows: int = 150,
-                   arrow_length: float = 0.25, seed: int = 0, title: str | None = None) -> np.ndarray:
+                   colors: Coloring | np.ndarray | None = None, *, max_arrows: int = 120,
+                   arrow_length: float = 0.2, seed: int = 0, title: str | None = None) -> np.ndarray:
     """A vector field: the points coloured (default: by displacement magnitude) and
     quiver arrows on a random subsample.
 
