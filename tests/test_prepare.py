@@ -230,3 +230,45 @@ def test_prepare_point_clouds_with_and_without_normals(tmp_path):
             clear = np.abs(exact) > 0.05
             assert (np.sign(z["sdf"][clear]) == np.sign(exact[clear])).all()
             assert (np.einsum("ij,ij->i", z["surface_normals"], z["surface_points"]) > 0).mean() > 0.99
+
+
+def test_assign_splits_official_and_by_count():
+    from genanalysis.sdf.prepare import assign_splits
+
+    recs = [{"id": i, "official_split": s} for i, s in [("a", "train"), ("b", "val"), ("c", "test"), ("d", None)]]
+    assign_splits(recs, test_count=3)
+    assert [r["split"] for r in recs] == ["train", "train", "test", "train"]
+    recs = [{"id": i, "official_split": None} for i in ("c", "a", "b")]
+    assign_splits(recs, test_count=2)
+    assert {r["id"]: r["split"] for r in recs} == {"a": "train", "b": "test", "c": "test"}
+
+
+def test_prepare_shapenetpart_official_splits(data_root, tmp_path):
+    src = data_root / "shapenetpart" / "shapenetcore_partanno_segmentation_benchmark_v0"
+    report = prepare_stage(str(src), tmp_path / "ws", _cfg(num_samples=2000), test_count=5, progress=False)
+    assert report["failed"] == [] and report["sampled"] == 16
+    records = {r["category"]: r for r in json.loads((tmp_path / "ws" / "shapes.json").read_text())}
+    # README: Earphone, Rocket and Table are in the official test list, the rest in train
+    assert sorted(c for c, r in records.items() if r["split"] == "test") == ["Earphone", "Rocket", "Table"]
+    chair = records["Chair"]
+    assert chair["kind"] == "pointcloud" and chair["sign"] == "estimated_normals"
+    assert chair["labels"]["per"] == "point" and chair["labels"]["values"] == [1, 2, 3]
+    assert chair["num_points"] == 2750 and Path(chair["source_path"]).is_file()
+
+
+def test_prepare_builtin_family(tmp_path):
+    ws = tmp_path / "ws"
+    report = prepare_stage("builtin:chair:3", ws, _cfg(num_samples=2000), test_count=1, progress=False)
+    assert report["failed"] == [] and report["sampled"] == 3
+    manifest = ws / "data" / "chair" / "manifest.json"
+    stamp = manifest.stat().st_mtime_ns
+    records = json.loads((ws / "shapes.json").read_text())
+    assert [r["split"] for r in records] == ["train", "train", "test"]
+    assert all(r["format"] == "procedural" and r["labels"]["per"] == "face" for r in records)
+    again = prepare_stage("builtin:chair:3", ws, _cfg(num_samples=2000), test_count=1, progress=False)
+    assert again["skipped"] == 3 and manifest.stat().st_mtime_ns == stamp
+    from genanalysis.errors import InputError
+
+    for bad in ("builtin:", "builtin:chair:x", "builtin:chair:0"):
+        with pytest.raises(InputError):
+            prepare_stage(bad, tmp_path / "bad", _cfg(), progress=False)
