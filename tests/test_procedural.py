@@ -83,8 +83,12 @@ def test_chair_variants_occur_and_match_the_parts():
     assert {d.params["base"] for d in drafts} == {"four_legs", "swivel"}
     assert {d.params["arms"] for d in drafts} == {True, False}
     assert {d.params.get("stretchers") for d in drafts} >= {True, False}
+    assert {d.params["back_style"] for d in drafts} == {"solid", "slats"}
+    assert len({d.params.get("back_slats") for d in drafts} - {None}) >= 2
     for d in drafts:
         keys = _keys(d)
+        assert ("back" in keys) == (d.params["back_style"] == "solid")
+        assert sum(k.startswith("back_slat_") for k in keys) == d.params.get("back_slats", 0)
         assert ("leg_front_left" in keys) == (d.params["base"] == "four_legs")
         assert ({f"foot_{k}" for k in range(5)} <= keys) == (d.params["base"] == "swivel")
         assert ("arm_left_rest" in keys and "arm_right_support" in keys) == d.params["arms"]

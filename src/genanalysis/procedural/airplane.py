@@ -41,12 +41,14 @@ def sample_airplane(rng: np.random.Generator) -> Draft:
     parts = [
         PartSpec("body_mid", "body", "cylinder",
                  segment_frame((0, 0, z1 - 0.01), (0, 0, z0 + 0.15 * ln), 2 * r, 2 * r, up_hint=(0, 1, 0))),
-        PartSpec("body_nose", "body", "sphere", affine((0, 0, z0), [(2.08 * r, 0, 0), (0, 2.08 * r, 0), (0, 0, 2 * ln)])),
+        PartSpec("body_nose", "body", "sphere",
+                 affine((0, 0, z0), [(2.08 * r, 0, 0), (0, 2.08 * r, 0), (0, 0, 2 * ln)])),
     ]
     tail_a, tail_b = np.array([0.0, 0.0, z1]), np.array([0.0, tail_up, -length / 2])
     tail_frame = segment_frame(tail_a, tail_b, 1.94 * r, 1.94 * r, up_hint=(0, 1, 0))
     parts.append(PartSpec("body_tail", "body", "cylinder", tail_frame, taper=tail_taper))
-    kps = [KeypointSpec("nose_tip", "body_nose", (0.0, 0.0, 0.5)), KeypointSpec("tail_end", "body_tail", (0.0, 0.5, 0.0))]
+    kps = [KeypointSpec("nose_tip", "body_nose", (0.0, 0.0, 0.5)),
+           KeypointSpec("tail_end", "body_tail", (0.0, 0.5, 0.0))]
 
     # wings
     chord, span = uniform(rng, 0.15, 0.26), uniform(rng, 0.36, 0.48)
@@ -120,7 +122,7 @@ def sample_airplane(rng: np.random.Generator) -> Draft:
         parts.append(PartSpec(f"tail_stab_{side}", "tail", "box", m, taper=st_taper))
         kps.append(KeypointSpec(f"tail_stab_{side}_tip", f"tail_stab_{side}", (0.0, 0.5, 0.0)))
         if tail == "twin_fin":
-            tip = to_world(m, st_taper, [(0.0, 0.45, 0.0)])[0]
+            tip = to_world(m, st_taper, [(0.0, 0.3, 0.0)])[0]  # inboard: the stabiliser tip stays visible
             parts.append(fin(tip - up * st_t, f"tail_fin_{side}"))
             kps.append(KeypointSpec(f"tail_fin_{side}_top", f"tail_fin_{side}", (0.0, 0.5, 0.0)))
     return Draft(parts, kps, params)

@@ -1,5 +1,6 @@
-"""Chair family: seat, back, four legs (optional side stretchers) or a swivel base
-(column and a star of five feet), optional arms.
+"""Chair family: seat, a solid back or a slat back (posts, top rail and 2-5 slats),
+four legs (optional side stretchers) or a swivel base (column and a star of five
+feet), optional arms.
 
 Parts use the ShapeNetPart chair names back, seat, leg, arm; the swivel column, its
 feet and the stretchers are legs. Front is +z, left is +x, y is up.
@@ -20,6 +21,16 @@ KEYPOINT_NAMES = (
     *(f"foot_{k}_tip" for k in range(N_FEET)),
     "arm_left_front", "arm_right_front",
 )
+
+
+def _slat_key(k: int, n: int) -> str:
+    """Key of slat ``k`` (from the right, -x) of ``n``: ``back_slat_center`` or
+    ``back_slat_{left|right}_{i}``, ``i`` counted from the centre outwards."""
+    offset = k - (n - 1) / 2
+    if offset == 0:
+        return "back_slat_center"
+    i = int(np.ceil(abs(offset)))
+    return f"back_slat_{'left' if offset > 0 else 'right'}_{i}"
 
 
 def sample_chair(rng: np.random.Generator) -> Draft:
@@ -43,13 +54,37 @@ def sample_chair(rng: np.random.Generator) -> Draft:
 
     up = np.array([0.0, np.cos(tilt), -np.sin(tilt)])
     across = np.array([0.0, np.sin(tilt), np.cos(tilt)])
-    a = np.array([0.0, h + ts / 2, -d / 2 + tb / 2])
-    back = np.eye(4)
-    back[:3, :3] = np.column_stack([(wb, 0, 0), up * hb, across * tb])
-    back[:3, 3] = a + up * hb / 2
-    parts.append(PartSpec("back", "back", "box", back, taper=back_taper))
-    kps += [KeypointSpec("back_top_left", "back", (0.5, 0.5, 0.5)),
-            KeypointSpec("back_top_right", "back", (-0.5, 0.5, 0.5))]
+    a = np.array([0.0, h + ts / 2, -d / 2 + tb / 2])  # bottom centre of the back, sunk into the seat
+
+    def in_back(x: float, t: float, width: float, height: float, thick: float) -> np.ndarray:
+        # box centred at x across and t along the (tilted) back, bottom at the seat
+        m = np.eye(4)
+        m[:3, :3] = np.column_stack([(width, 0, 0), up * height, across * thick])
+        m[:3, 3] = a + np.array([x, 0.0, 0.0]) + up * t
+        return m
+
+    back_style = choice(rng, ("solid", "slats"), p=(0.6, 0.4))
+    params["back_style"] = back_style
+    if back_style == "solid":
+        parts.append(PartSpec("back", "back", "box", in_back(0.0, hb / 2, wb, hb, tb), taper=back_taper))
+        top_key = "back"
+    else:
+        n_slats = int(rng.integers(2, 6))
+        rail_h, post_w = uniform(rng, 0.05, 0.1), uniform(rng, 0.03, 0.05)
+        slat_w = uniform(rng, 0.02, 0.045)
+        params.update(back_slats=n_slats, back_rail_height=rail_h, back_post_width=post_w, back_slat_width=slat_w)
+        parts.append(PartSpec("back_rail", "back", "box", in_back(0.0, hb - rail_h / 2, wb, rail_h, tb)))
+        for side, sx in (("left", 1), ("right", -1)):
+            parts.append(PartSpec(f"back_post_{side}", "back", "box",
+                                  in_back(sx * (wb - post_w) / 2, (hb - rail_h / 2) / 2, post_w, hb - rail_h / 2, tb)))
+        inner = wb - 2 * post_w
+        for k in range(n_slats):
+            x = -inner / 2 + inner * (k + 1) / (n_slats + 1)
+            parts.append(PartSpec(_slat_key(k, n_slats), "back", "box",
+                                  in_back(x, (hb - rail_h / 2) / 2, slat_w, hb - rail_h / 2, 0.6 * tb)))
+        top_key = "back_rail"
+    kps += [KeypointSpec("back_top_left", top_key, (0.5, 0.5, 0.5)),
+            KeypointSpec("back_top_right", top_key, (-0.5, 0.5, 0.5))]
 
     if base == "four_legs":
         shape = choice(rng, ("box", "cylinder"))
@@ -107,6 +142,7 @@ def sample_chair(rng: np.random.Generator) -> Draft:
             parts.append(PartSpec(f"arm_{side}_rest", "arm", "box", box_frame((x, y, -d / 2 + la / 2), (aw, at, la))))
             zs = -d / 2 + la - sw / 2 - 0.02
             parts.append(PartSpec(f"arm_{side}_support", "arm", "box",
-                                  box_frame((x, (seat_top - ts / 2 + y) / 2, zs), (0.8 * aw, y - seat_top + ts / 2, sw))))
+                                  box_frame((x, (seat_top - ts / 2 + y) / 2, zs),
+                                            (0.8 * aw, y - seat_top + ts / 2, sw))))
             kps.append(KeypointSpec(f"arm_{side}_front", f"arm_{side}_rest", (0.0, 0.5, 0.5)))
     return Draft(parts, kps, params)

@@ -73,9 +73,11 @@ def sample_lamp(rng: np.random.Generator) -> Draft:
                               affine((cx, y_bot, cz), [(sd, 0, 0), (0, 2 * sh, 0), (0, 0, sd)])))
         a_in, b_in = sd / 2 - st, sh - st
         parts.append(PartSpec("lampshade_dome_inner", "lampshade", "sphere",
-                              affine((cx, y_bot, cz), [(2 * a_in, 0, 0), (0, 2 * b_in, 0), (0, 0, 2 * a_in)]), op="sub"))
+                              affine((cx, y_bot, cz), [(2 * a_in, 0, 0), (0, 2 * b_in, 0), (0, 0, 2 * a_in)]),
+                              op="sub"))
         parts.append(PartSpec("lampshade_dome_cut", "lampshade", "box",
-                              box_frame((cx, y_bot + 0.1 * st - 0.6 * sh, cz), (1.2 * sd, 1.2 * sh, 1.2 * sd)), op="sub"))
+                              box_frame((cx, y_bot + 0.1 * st - 0.6 * sh, cz), (1.2 * sd, 1.2 * sh, 1.2 * sd)),
+                              op="sub"))
         rb = min(uniform(rng, 0.03, 0.06), 0.7 * a_in ** 2 / b_in)
         kps += [KeypointSpec(f"lampshade_rim_{n}", "lampshade_dome", (x, 0.0, z)) for n, (x, z) in _DIRS]
 

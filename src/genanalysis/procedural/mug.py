@@ -57,7 +57,8 @@ def sample_mug(rng: np.random.Generator) -> Draft:
         ht = uniform(rng, 0.03, 0.06)
         params["handle_thickness"] = ht
         for key, y in (("handle_top", y_hi), ("handle_bottom", y_lo)):
-            parts.append(PartSpec(key, "handle", "box", box_frame(((x_in + x_out) / 2, y, 0), (x_out - x_in, ht, depth))))
+            frame = box_frame(((x_in + x_out) / 2, y, 0), (x_out - x_in, ht, depth))
+            parts.append(PartSpec(key, "handle", "box", frame))
         parts.append(PartSpec("handle_side", "handle", "box",
                               box_frame((x_out - ht / 2, (y_hi + y_lo) / 2, 0), (ht, y_hi - y_lo + ht, depth))))
         kps += [KeypointSpec("handle_outer", "handle_side", (0.5, 0.0, 0.0)),

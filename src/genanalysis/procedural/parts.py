@@ -206,7 +206,8 @@ def canonical_manifold(primitive: str, taper: float, segments: int) -> manifold3
         return cyl.transform(np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0]]))
     if primitive == "sphere":
         # poles on the local y axis, like the cylinder's axis
-        return manifold3d.Manifold.sphere(0.5, segments).transform(np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0]]))
+        sphere = manifold3d.Manifold.sphere(0.5, segments)
+        return sphere.transform(np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0]]))
     section = manifold3d.CrossSection.circle(TORUS_MINOR, max(8, segments // 2)).translate([TORUS_MAJOR, 0.0])
     # revolve's segment count is for the swept half turn; it sweeps the half y >= 0.
     ring = manifold3d.Manifold.revolve(section, max(8, segments * 2 // 3), 180.0)

@@ -39,7 +39,8 @@ def sample_table(rng: np.random.Generator) -> Draft:
                 for n, (sx, sz) in LEG_KEYS.items()]
     else:
         kps += [KeypointSpec(f"desktop_edge_{n}", "desktop", u) for n, u in
-                (("front", (0, 0.5, 0.5)), ("back", (0, 0.5, -0.5)), ("left", (0.5, 0.5, 0)), ("right", (-0.5, 0.5, 0)))]
+                (("front", (0, 0.5, 0.5)), ("back", (0, 0.5, -0.5)), ("left", (0.5, 0.5, 0)),
+                 ("right", (-0.5, 0.5, 0)))]
 
     if base == "four_legs":
         shape = choice(rng, ("box", "cylinder"))
