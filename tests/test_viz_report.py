@@ -91,8 +91,16 @@ def test_malformed_files_become_notes_and_ids_are_escaped(tmp_path):
     ws.write_shapes(recs)
     pts, normals = data.read_surface_samples(ws, "table_00")
     np.savez(ws.samples(odd), surface_points=pts, surface_normals=normals)
+    an = dict(np.load(ws.analysis("table_00")))
+    del an["D"]
+    np.savez(ws.analysis("table_00"), **an)  # fields without D
+    np.save(ws.segmentation_labels("table_02"), np.zeros(7, dtype=np.int64))  # wrong length
     r = report_stage(ws.root, size=96)
     text = r.index.read_text()
+    assert any("analysis/table_00.npz: lacks array(s) D" in n for n in r.notes)
+    assert "field 1, λ" in text and "D(0, ·)" not in text
+    assert any("table_02.npy: 7 labels for 100 analysis samples" in n for n in r.notes)
+    assert re.search(r'collection_0002_table_02\.png', text)  # shown as its reconstruction instead
     assert any("table_01__table_02.npz: not a readable .npz" in n for n in r.notes)
     assert any("train.csv: line 2" in n for n in r.notes)
     assert html.escape(odd) in text and odd not in text and "<i>x</i>" not in text
