@@ -272,3 +272,12 @@ def test_prepare_builtin_family(tmp_path):
     for bad in ("builtin:", "builtin:chair:x", "builtin:chair:0"):
         with pytest.raises(InputError):
             prepare_stage(bad, tmp_path / "bad", _cfg(), progress=False)
+
+
+def test_workspace_that_is_a_file_is_refused(meshes, tmp_path):
+    folder, _ = meshes
+    ws = tmp_path / "ws"
+    ws.write_text("not a folder")
+    with pytest.raises(WorkspaceError, match="is not a folder"):
+        prepare_stage(str(folder), ws, _cfg(), progress=False)
+    assert ws.read_text() == "not a folder"
