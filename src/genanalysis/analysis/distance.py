@@ -142,7 +142,7 @@ def affine_fit_distance(
     rel_floor: float = 1e-6,
     include_self: bool = True,
     symmetrize: str = "mean",
-    max_bytes: int = 2**27,
+    max_bytes: int = 2**26,
     progress: bool = False,
 ) -> np.ndarray:
     """Stage II distance matrix D between the samples of one shape.
@@ -168,7 +168,8 @@ def affine_fit_distance(
     symmetrize : {"mean", "max"}
         D ← (D + Dᵀ)/2 or max(D, Dᵀ).
     max_bytes : int
-        Working-memory budget: rows i are processed in chunks that fit it.
+        Budget of the residual block (l × chunk × 3 × n float64): rows i are
+        processed in chunks that fit it; the n × n outputs come on top.
     progress : bool
         Show a tqdm bar over the chunks.
 
@@ -201,18 +202,22 @@ def affine_fit_distance(
 
     A, b = local_affine_fits(P, U, nb, sym_penalty=sym_penalty, ridge=ridge, include_self=include_self)
     w = field_weights(lam, rel_floor)
-    P64 = P.astype(np.float64)
-    U64 = U.astype(np.float64)
+    # fold sqrt(w_l) into maps and fields: D² = Σ_l,c (√w A p_j + √w b − √w u_j)_c²
+    sw = np.sqrt(w)
+    A = A * sw[:, None, None, None]
+    b = b * sw[:, None, None]
+    Ut = np.ascontiguousarray((U.astype(np.float64) * sw[:, None, None]).transpose(0, 2, 1))  # (l, 3, n)
+    Pt = np.ascontiguousarray(P.astype(np.float64).T)  # (3, n)
     num_fields = U.shape[0]
-    chunk = int(max(1, max_bytes // (num_fields * n * 3 * 8 * 3)))
+    chunk = int(max(1, max_bytes // (num_fields * n * 3 * 8)))
     D2 = np.empty((n, n), dtype=np.float64)
     starts = range(0, n, chunk)
     for s in tqdm(starts, desc="affine-fit distance", disable=not progress, leave=False):
         e = min(n, s + chunk)
-        res = np.einsum("lcab,jb->lcja", A[:, s:e], P64)
-        res += b[:, s:e, None, :]
-        res -= U64[:, None]
-        D2[s:e] = np.tensordot(w, np.einsum("lcja,lcja->lcj", res, res), axes=1)
+        res = np.matmul(A[:, s:e], Pt)  # (l, c, 3, n)
+        res += b[:, s:e, :, None]
+        res -= Ut[:, None]
+        D2[s:e] = np.einsum("lcdn,lcdn->cn", res, res)
     D = np.sqrt(np.maximum(D2, 0.0))
     D = 0.5 * (D + D.T) if symmetrize == "mean" else np.maximum(D, D.T)
     np.fill_diagonal(D, 0.0)

@@ -57,7 +57,8 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
     if T <= 3000 or e >= T - 1:
         lam, U = scipy.linalg.eigh(np.eye(T) - A.toarray(), subset_by_index=(0, e - 1))
     else:
-        mu, U = scipy.sparse.linalg.eigsh(A, k=e, which="LA", tol=1e-10)
+        v0 = np.random.default_rng(0).random(T)  # deterministic start vector
+        mu, U = scipy.sparse.linalg.eigsh(A, k=e, which="LA", tol=1e-8, v0=v0)
         order = np.argsort(-mu)
         lam, U = 1.0 - mu[order], U[:, order]
     lam = np.maximum(lam, floor)
