@@ -127,6 +127,8 @@ def test_kl_of_fitted_gaussian_matches_closed_form_float64():
     assert abs(kl_batch_gaussian(w, eps=0.0).item()) < 1e-12
     assert torch.isclose(code_prior(torch.ones(3, 4)), torch.tensor(2.0))
     assert torch.isclose(latent_prior(torch.ones(3, 4), "code"), torch.tensor(2.0))
+    one = torch.full((1, 4), 0.5)
+    assert torch.isclose(latent_prior(one, "kl"), code_prior(one))  # no variance in one code
     with pytest.raises(ConfigError):
         latent_prior(z, "vamp")
 

@@ -83,7 +83,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     from genanalysis.model.train import train_stage
 
     cfg = _resolve_config(args, args.workspace)
-    train_stage(args.workspace, cfg, max_steps=args.max_steps, resume=args.resume)
+    report = train_stage(args.workspace, cfg, max_steps=args.max_steps, resume=args.resume)
+    losses = report.get("losses") or {}
+    if report.get("rank", 0) == 0:
+        print(f"trained to step {report['step']} (data loss {float(losses.get('data', float('nan'))):.3e}); "
+              f"checkpoint {report['checkpoint']}")
     return 0
 
 
@@ -121,7 +125,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from genanalysis.evaluation.stage import evaluate_stage
 
     cfg = _resolve_config(args, args.workspace)
-    evaluate_stage(args.workspace, cfg, protocol=args.protocol, gt=args.gt)
+    entry = evaluate_stage(args.workspace, cfg, protocol=args.protocol, gt=args.gt)
+    if "mean" in entry and "per_shape" in entry:
+        print(f"{entry.get('protocol', args.protocol)}: mean {entry['mean']:.6g} over {len(entry['per_shape'])} shapes")
     return 0
 
 

@@ -337,7 +337,14 @@ def _tiny() -> Config:
 
 
 def _cpu() -> Config:
-    return Config(preset="cpu")
+    # Stage I sized for a shared 2-core CPU: 1500 steps in ~5-12 min (bench/train.py chairs)
+    return Config(
+        preset="cpu",
+        model=ModelConfig(width=128, depth=4, latent_size=32),
+        train=TrainConfig(steps=1500, shapes_per_batch=8, samples_per_shape=1024, lr_net=1e-3, lr_latent=5e-3,
+                          lr_decay_every=600, checkpoint_every=250),
+        fit=FitConfig(steps=200, lr=5e-3, samples_per_step=2048),
+    )
 
 
 def _paper() -> Config:

@@ -78,9 +78,12 @@ def code_prior(z: Tensor) -> Tensor:
 
 
 def latent_prior(z: Tensor, kind: str = "kl") -> Tensor:
-    """The latent term: ``"kl"`` (:func:`kl_batch_gaussian`) or ``"code"`` (:func:`code_prior`)."""
+    """The latent term: ``"kl"`` (:func:`kl_batch_gaussian`) or ``"code"`` (:func:`code_prior`).
+
+    ``"kl"`` on a batch of one code (no variance to fit) uses :func:`code_prior`.
+    """
     if kind == "kl":
-        return kl_batch_gaussian(z)
+        return kl_batch_gaussian(z) if z.reshape(-1, z.shape[-1]).shape[0] > 1 else code_prior(z)
     if kind == "code":
         return code_prior(z)
     raise ConfigError(f"unknown latent prior {kind!r} (choose from kl, code)")

@@ -167,7 +167,7 @@ def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None =
     Returns
     -------
     dict with ``step`` (the last step), ``checkpoint`` (path), ``losses`` (last row),
-    ``world_size`` and ``seconds``.
+    ``world_size``, ``rank`` (of this process) and ``seconds``.
 
     Writes WS/config.json, WS/checkpoints/step_<k>.pt and last.pt every
     ``cfg.train.checkpoint_every`` steps and at the end, and WS/logs/train.csv.
@@ -233,6 +233,7 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         _write_log(log_path, log_rows)
 
     batch = max(1, min(len(local_ids), math.ceil(tc.shapes_per_batch / info.world)))
+    params = [*decoder.parameters(), latents]
     last_path = ws.last_checkpoint if start > 0 else None
     row: dict[str, Any] = log_rows[-1] if log_rows else {}
     t0 = time.perf_counter()
@@ -260,7 +261,9 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         opt_net.zero_grad(set_to_none=True)
         opt_lat.zero_grad(set_to_none=True)
         total.backward()
-        stats = torch.stack([l_data.detach(), l_kl.detach(), l_reg.detach(), total.detach()]).double()
+        grad_sq = sum(p.grad.detach().double().square().sum() for p in params if p.grad is not None)
+        stats = torch.stack([l_data.detach().double(), l_kl.detach().double(), l_reg.detach().double(),
+                             total.detach().double(), torch.as_tensor(grad_sq, device=device).double()])
         if info.world > 1:
             dist.all_reduce(stats)
             stats /= info.world
@@ -271,7 +274,8 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
             keep = "the last good checkpoint is kept" if last_path is not None else "no checkpoint was written yet"
             if info.rank == 0:
                 _write_log(log_path, log_rows)
-            raise TrainingError(f"loss became non-finite at step {step} (data={stats_list[0]:.4g}, "
+            what = "loss" if not math.isfinite(stats_list[3]) else "gradient"
+            raise TrainingError(f"{what} became non-finite at step {step} (data={stats_list[0]:.4g}, "
                                 f"kl={stats_list[1]:.4g}, reg={stats_list[2]:.4g}); {keep}; lower the learning "
                                 "rates or check the samples", where)
         opt_net.step()
@@ -289,7 +293,7 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
     if info.rank == 0:
         _write_log(log_path, log_rows)
     return {"step": max(start, total_steps), "checkpoint": str(ws.last_checkpoint), "losses": row,
-            "world_size": info.world, "seconds": time.perf_counter() - t0}
+            "world_size": info.world, "rank": info.rank, "seconds": time.perf_counter() - t0}
 
 
 def _checkpoint(ws: Workspace, cfg: Config, step: int, ids: list[str], info: DistInfo, decoder: Decoder,
