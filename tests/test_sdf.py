@@ -276,6 +276,12 @@ def test_estimated_normals_of_a_thin_plate_face_apart():
     assert (n[top, 1] > 0).mean() > 0.99 and (n[bottom, 1] < 0).mean() > 0.99
 
 
+def test_large_clouds_are_oriented_on_a_subset():
+    pts = _sphere_cloud(3000, 0.8, seed=2)
+    n = estimate_normals(pts, k=10, max_points=1000)
+    assert (np.einsum("ij,ij->i", n, pts) > 0).all()
+
+
 def test_normals_input_validation():
     with pytest.raises(InputError, match="n >= 4"):
         estimate_normals(np.zeros((3, 3)))

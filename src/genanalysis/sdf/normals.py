@@ -74,7 +74,8 @@ def ray_first_hit(points: np.ndarray, directions: np.ndarray, tree: cKDTree, rho
     return out
 
 
-def estimate_normals(points: np.ndarray, k: int = 10, own_weight: float = 4.0, iterations: int = 10) -> np.ndarray:
+def estimate_normals(points: np.ndarray, k: int = 10, own_weight: float = 4.0, iterations: int = 10,
+                     max_points: int = 20_000, rng: np.random.Generator | None = None) -> np.ndarray:
     """Outward unit normals of an unoriented point cloud in the normalised frame.
 
     Parameters
@@ -87,13 +88,28 @@ def estimate_normals(points: np.ndarray, k: int = 10, own_weight: float = 4.0, i
         Weight of a point's own ray decision against its neighbours' votes.
     iterations : int
         Rounds of the neighbour vote.
+    max_points : int
+        Larger clouds are oriented on a random subset of this size (rays cost about
+        ``n ** 1.5``); every other normal takes the side of its nearest subset point's.
+    rng : numpy.random.Generator, optional
+        For that subset (default: seeded with 0).
 
     Returns
     -------
     (n, 3) float64
     """
-    normals, _ = pca_normals(points, k)
     points = np.asarray(points, dtype=np.float64)
+    if len(points) > max_points:
+        normals, _ = pca_normals(points, k)
+        rng = np.random.default_rng(0) if rng is None else rng
+        subset = rng.choice(len(points), size=max_points, replace=False)
+        oriented = estimate_normals(points[subset], k, own_weight, iterations, max_points)
+        _, nearest = cKDTree(points[subset]).query(points)
+        flip = np.einsum("ij,ij->i", normals, oriented[nearest]) < 0
+        normals[flip] = -normals[flip]
+        normals[subset] = oriented
+        return normals
+    normals, _ = pca_normals(points, k)
     tree = cKDTree(points)
     kr = min(6, len(points))
     rho = float(np.median(tree.query(points, k=kr)[0][:, -1]))
