@@ -57,13 +57,14 @@ def meshcnn_edges(vertices: np.ndarray, faces: np.ndarray) -> MeshEdges:
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 3, 2)
     undirected = np.sort(directed, axis=2)
     flat = undirected[kept].reshape(-1, 2)
-    uniq, first, inverse = np.unique(flat, axis=0, return_index=True, return_inverse=True)
+    n = max(len(vertices), int(faces.max(initial=-1)) + 1)
+    _, first, inverse = np.unique(flat[:, 0] * n + flat[:, 1], return_index=True, return_inverse=True)
     order = np.argsort(first, kind="stable")          # edge ids by first occurrence
     rank = np.empty(len(order), dtype=np.int64)
     rank[order] = np.arange(len(order))
     face_edges = np.full((len(faces), 3), -1, dtype=np.int64)
     face_edges[kept] = rank[inverse.reshape(-1)].reshape(-1, 3)
-    return MeshEdges(uniq[order].astype(np.int64), face_edges, kept)
+    return MeshEdges(flat[first[order]].astype(np.int64), face_edges, kept)
 
 
 def _meshcnn_kept_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -71,7 +72,8 @@ def _meshcnn_kept_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     cross = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 1]])
     nonzero = np.linalg.norm(cross, axis=1) > 0
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    if nonzero.all() and len(np.unique(directed, axis=0)) == len(directed):
+    n = max(len(vertices), int(faces.max(initial=-1)) + 1)
+    if nonzero.all() and len(np.unique(directed[:, 0] * n + directed[:, 1])) == len(directed):
         return nonzero                                 # nothing to drop: skip the sequential walk
     kept = np.zeros(len(faces), dtype=bool)
     seen: set[tuple[int, int]] = set()

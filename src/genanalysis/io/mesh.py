@@ -46,12 +46,44 @@ def read_mesh(path: str | Path, shape_id: str | None = None) -> Shape:
         return _read_ply(path, shape_id or path.stem)
     if suffix == ".obj":
         return _read_obj(path, shape_id or path.stem)
+    if suffix == ".off":
+        fast = _read_off_simple(read_text(path, "mesh file"))
+        if fast is not None:
+            points = check_points(fast[0], path, "vertex coordinates")
+            return Shape(id=shape_id or path.stem, points=points, faces=check_faces(fast[1], len(points), path),
+                         source=str(path), format="mesh")
     return _read_trimesh(path, shape_id or path.stem)
+
+
+def _read_off_simple(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vectorised parse of a plain triangle OFF (no comments, colours or polygons), else None (trimesh reads it)."""
+    if "#" in text:
+        return None
+    tok = text.split()
+    if len(tok) < 4 or tok[0] != "OFF":
+        return None
+    try:
+        nv, nf = int(tok[1]), int(tok[2])
+        body = tok[4:]
+        if nv <= 0 or nf <= 0 or len(body) != 3 * nv + 4 * nf:
+            return None
+        verts = np.array(body[:3 * nv], dtype=np.float64).reshape(nv, 3)
+        faces = np.array(body[3 * nv:], dtype=np.int64).reshape(nf, 4)
+    except ValueError:
+        return None
+    if np.any(faces[:, 0] != 3):
+        return None
+    return verts, faces[:, 1:]
 
 
 def _read_obj(path: Path, shape_id: str) -> Shape:
     """``v x y z`` and ``f a[/t[/n]] ...`` lines (1-based or negative indices; polygons fan-triangulated)."""
     text = read_text(path, "OBJ file")
+    fast = _read_obj_simple(text)
+    if fast is not None:
+        points = check_points(fast[0], path, "vertex coordinates")
+        return Shape(id=shape_id, points=points, faces=check_faces(fast[1], len(points), path),
+                     source=str(path), format="mesh")
     verts: list[list[str]] = []
     tris: list[tuple[int, int, int]] = []
     owner: list[int] = []
@@ -107,6 +139,27 @@ def _read_trimesh(path: Path, shape_id: str) -> Shape:
     if len(faces) == 0:
         raise InputError("no faces", path)
     return Shape(id=shape_id, points=points, faces=faces, source=str(path), format="mesh")
+
+
+def _read_obj_simple(text: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vectorised parse of an OBJ with only ``v x y z`` and ``f a b c`` (positive) lines, else None."""
+    lines = text.splitlines()
+    vlines = [ln for ln in lines if ln.startswith(("v ", "v\t"))]
+    flines = [ln for ln in lines if ln.startswith(("f ", "f\t"))]
+    if not vlines or not flines:
+        return None
+    vtok = " ".join(vlines).split()
+    ftok = " ".join(flines).split()
+    if len(vtok) != 4 * len(vlines) or len(ftok) != 4 * len(flines) or "/" in " ".join(flines):
+        return None
+    try:
+        verts = np.array(vtok, dtype=object).reshape(-1, 4)[:, 1:].astype(np.float64)
+        faces = np.array(ftok, dtype=object).reshape(-1, 4)[:, 1:].astype(np.int64)
+    except ValueError:
+        return None
+    if faces.min() < 1:
+        return None                                    # negative or zero indices: the line-by-line parser
+    return verts, faces - 1
 
 
 def _read_ply(path: Path, shape_id: str) -> Shape:
