@@ -71,3 +71,14 @@ def test_pcd_and_xyz(tmp_path):
     (tmp_path / "c.xyz").write_text("0 0 0 0 0 1\n1 1 1 1 0 0\n")
     s = read_xyz(tmp_path / "c.xyz")
     np.testing.assert_array_equal(s.normals, [[0, 0, 1], [1, 0, 0]])
+
+
+def test_off_fast_and_general_paths_agree(tmp_path):
+    body = "".join(f"{x} {y} {z}\n" for x, y, z in V) + "".join(f"3 {a} {b} {c}\n" for a, b, c in F)
+    (tmp_path / "plain.off").write_text(f"OFF\n{len(V)} {len(F)} 0\n" + body)
+    (tmp_path / "comment.off").write_text(f"OFF\n# a comment\n{len(V)} {len(F)} 0\n" + body)
+    a, b = read_mesh(tmp_path / "plain.off"), read_mesh(tmp_path / "comment.off")
+    np.testing.assert_array_equal(a.points, V)
+    np.testing.assert_array_equal(a.faces, F)
+    np.testing.assert_array_equal(b.points, a.points)
+    np.testing.assert_array_equal(b.faces, a.faces)
