@@ -6,7 +6,7 @@ import torch
 
 from genanalysis.aaap import aaap_operator, marching_cubes_points
 from genanalysis.aaap.analytic import rounded_box_sdf, two_box_family
-from genanalysis.analysis import affine_fit_distance, variation_fields
+from genanalysis.analysis import affine_fit_distance, analyze_shape, variation_fields
 
 
 @pytest.fixture(scope="module")
@@ -40,3 +40,13 @@ def test_all_fields_make_the_distance_basis_independent(two_box_operator):
     Db = affine_fit_distance(P, b.fields, b.eigenvalues, nb).astype(np.float64)
     Da, Db = Da / np.sqrt(a.eigenvalues[0]), Db / np.sqrt(b.eigenvalues[0])
     np.testing.assert_allclose(Da, Db, rtol=1e-3, atol=1e-4 * Da.max())
+
+
+def test_analyze_shape_chains_the_two_steps(two_box_operator):
+    P, lab, op, nb = two_box_operator
+    res = analyze_shape(P, op.M, op.solver.L, nb, num_fields=20)  # clipped to q = 3
+    vf = variation_fields(op.M, op.solver.L, num_fields=3)
+    np.testing.assert_allclose(res.eigenvalues, vf.eigenvalues)
+    assert res.fields.shape == (3, len(P), 3) and res.fields.dtype == np.float32
+    assert res.distance.dtype == np.float32 and res.points.dtype == np.float32
+    np.testing.assert_allclose(res.distance, affine_fit_distance(P, vf.fields, vf.eigenvalues, nb, sym_penalty=1e-3))

@@ -103,3 +103,13 @@ def test_bad_inputs():
         oversegment(np.full((10, 10), np.nan), P, 3)
     with pytest.raises(ConfigError, match="sigma"):
         oversegment(D, P, 3, sigma="edges")
+
+
+def test_sigma_choices_agree_on_a_clear_case():
+    rng = np.random.default_rng(4)
+    P = np.vstack([rng.random((40, 3)), rng.random((40, 3)) + [1.05, 0, 0]])  # two touching blocks
+    X = np.r_[np.zeros(40), np.ones(40)]
+    D = np.abs(X[:, None] - X[None, :]) + 0.01 * np.linalg.norm(P[:, None] - P[None], axis=-1)
+    for sigma in (None, "all", np.float32(0.3)):
+        seg = oversegment(D, P, 2, k=8, sigma=sigma)
+        assert len(set(seg[:40])) == 1 and len(set(seg[40:])) == 1 and seg[0] != seg[40]

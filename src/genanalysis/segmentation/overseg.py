@@ -11,6 +11,7 @@ out.
 
 from __future__ import annotations
 
+import numbers
 import warnings
 
 import numpy as np
@@ -126,8 +127,9 @@ def oversegment(
         sigma = float(np.median(D[~np.eye(n, dtype=bool)]))
     elif sigma is None:
         sigma = float(np.median(d)) if d.size else 1.0
-    elif not isinstance(sigma, (int, float)):
+    elif isinstance(sigma, bool) or not isinstance(sigma, numbers.Real):
         raise ConfigError(f"sigma must be a number, None or 'all', got {sigma!r}")
+    sigma = float(sigma)
     if not sigma > 0:
         sigma = float(d.max()) if d.size and d.max() > 0 else 1.0  # (nearly) all zero: contrast the rest
     aff = np.exp(-(d**2) / (2.0 * sigma**2)) + 1e-12
