@@ -3,10 +3,11 @@
     python bench/aaap.py                 # everything (a few minutes on 2 cores)
     python bench/aaap.py --skip-train    # operator and regulariser only
 
-Prints three tables:
+Prints four tables:
+0. the two-box check of DESIGN §9 (operator error against the exact velocity) over mu, k, model;
 1. displacement_operator split into SDF gradients, neighbourhoods, assembly of L/B,
    factorisation of the 2n x 2n null-space system and the q solves, for (n, q) =
-   (1000, 64) and (2000, 256) on the decoder of the cpu / paper preset (random
+   (1000, 64) and (2000, 256) on the decoder of the cpu / paper preset at that q (random
    weights, random code), with cholespy (CHOLMOD) and SciPy's SuperLU;
 2. one regulariser forward + backward per latent on the cpu-preset decoder;
 3. seconds per training step of the cpu preset with and without the regulariser
@@ -16,6 +17,7 @@ Prints three tables:
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 import tracemalloc
@@ -61,6 +63,7 @@ def operator_table(mu: float, k: int) -> None:
           f"{'solves':>12} {'total':>7} {'assembly %':>10}")
     for n, q, name in [(1000, 64, "cpu"), (2000, 256, "paper")]:
         cfg = preset(name)
+        cfg.model.latent_size = q
         torch.manual_seed(0)
         decoder = Decoder.from_config(cfg.model).requires_grad_(False)
         z = 0.01 * torch.randn(q)
@@ -82,6 +85,25 @@ def operator_table(mu: float, k: int) -> None:
         print(f"      2n x 2n system: {solver.system.shape[0]} rows, {nnz} nonzeros ({nnz / solver.system.shape[0]:.0f}/row)")
 
 
+def two_box_table(n: int) -> None:
+    from genanalysis.aaap.analytic import two_box_family
+    from genanalysis.aaap.operator import displacement_operator
+    from genanalysis.aaap.surface import marching_cubes_points
+
+    fam = two_box_family()
+    z = torch.tensor([0.1, 0.2, -0.1], dtype=torch.float64)
+    p = marching_cubes_points(fam.sdf, z, n, resolution=64)
+    V = fam.velocity(p, z).numpy()
+    mus = [1.0, 0.1, 0.01, 0.001]
+    print(f"\n0. two-box family, |M - M_true|_F / |M_true|_F at n = {len(p)} (z = {z.tolist()})")
+    print(f"{'model':>5} {'penalty':>8} {'k':>3} " + " ".join(f"{'mu=' + str(m):>9}" for m in mus))
+    for model, penalty, k in [("aaap", "relative", 10), ("aaap", "relative", 16), ("aaap", "absolute", 10),
+                              ("acap", "relative", 10), ("acap", "relative", 16)]:
+        errs = [np.linalg.norm(displacement_operator(fam.sdf, z, p, k=k, mu_r=m, mu_s=m, model=model,
+                                                     penalty=penalty) - V) / np.linalg.norm(V) for m in mus]
+        print(f"{model:>5} {penalty:>8} {k:>3} " + " ".join(f"{e:9.3f}" for e in errs))
+
+
 def regularizer_table(mu: float, k: int) -> None:
     print("\n2. regulariser forward + backward per latent (cpu-preset decoder, float32 network)")
     cfg = preset("cpu")
@@ -89,11 +111,11 @@ def regularizer_table(mu: float, k: int) -> None:
     decoder = Decoder.from_config(cfg.model)
     z = 0.01 * torch.randn(cfg.model.latent_size)
     print(f"{'points':>6} {'dirs':>4} {'forward':>8} {'backward':>8} {'total':>7}")
-    for n, r in [(250, 4), (500, 4), (500, 8), (1000, 4), (2000, 8)]:
+    for n, r in [(250, 4), (500, 4), (500, 8), (1000, 4), (2000, 4)]:
         p = _surface(decoder, z, int(n * 1.1))[:n]
         v = unit_ball(r, cfg.model.latent_size, torch.Generator().manual_seed(0)).float()
         times = []
-        for _ in range(3):
+        for _ in range(5):
             decoder.zero_grad()
             t0 = time.perf_counter()
             value = regularizer_value(decoder, z, p, v, k, mu, mu)
@@ -123,30 +145,35 @@ def _ellipsoid_workspace(root: Path, count: int, rng) -> None:
     ws.write_shapes(records)
 
 
-def training_table(steps: int, settings: list[tuple[int, int, int]]) -> None:
+def training_table(steps: int, settings: list[tuple[int, int, int]], repeats: int) -> None:
     from genanalysis.model.train import train_stage
 
-    print(f"\n3. cpu-preset training, seconds per step over {steps} steps "
-          "(16 shapes x 4096 samples per step; regulariser weight 1e-4)")
+    tc, mc = preset("cpu").train, preset("cpu").model
+    print(f"\n3. cpu-preset training ({mc.depth}x{mc.width}, q={mc.latent_size}, {tc.shapes_per_batch} shapes x "
+          f"{tc.samples_per_shape} samples per step), seconds per step over {steps} steps, "
+          f"best of {repeats} interleaved runs")
     print(f"{'regulariser':>28} {'s/step':>7} {'ratio':>6}")
+    runs = [("off", 0, 0, 0)] + [(f"{p} pts, {d} dirs, every {e}", p, d, e) for p, d, e in settings]
+    best = {label: float("inf") for label, *_ in runs}
     with tempfile.TemporaryDirectory() as tmp:
-        _ellipsoid_workspace(Path(tmp) / "ws", 16, np.random.default_rng(0))
-        base = None
-        for label, points, dirs, every in [("off", 0, 0, 0)] + [(None, *s) for s in settings]:
-            cfg = preset("cpu")
-            cfg.train.checkpoint_every = 10 ** 9
-            cfg.regularizer.enabled = label != "off"
-            if cfg.regularizer.enabled:
-                cfg.regularizer.num_points, cfg.regularizer.num_directions = points, dirs
-                cfg.regularizer.every = every
-                label = f"{points} pts, {dirs} dirs, every {every}"
-            ws = Path(tmp) / f"run_{len(label)}_{points}_{dirs}_{every}"
-            (ws / "samples").symlink_to(Path(tmp) / "ws" / "samples")
-            (ws / "shapes.json").write_bytes((Path(tmp) / "ws" / "shapes.json").read_bytes())
-            report = train_stage(ws, cfg, max_steps=steps)
-            per_step = report["seconds"] / steps
-            base = per_step if base is None else base
-            print(f"{label:>28} {per_step:7.3f} {per_step / base:6.2f}")
+        data = Path(tmp) / "data"
+        _ellipsoid_workspace(data, 16, np.random.default_rng(0))
+        for rep in range(repeats):
+            for i, (label, points, dirs, every) in enumerate(runs):
+                cfg = preset("cpu")
+                cfg.train.checkpoint_every = 10 ** 9
+                cfg.regularizer.enabled = label != "off"
+                if cfg.regularizer.enabled:
+                    cfg.regularizer.num_points, cfg.regularizer.num_directions = points, dirs
+                    cfg.regularizer.every = every
+                ws = Path(tmp) / f"run_{rep}_{i}"
+                ws.mkdir()
+                (ws / "samples").symlink_to(data / "samples")
+                (ws / "shapes.json").write_bytes((data / "shapes.json").read_bytes())
+                report = train_stage(ws, cfg, max_steps=steps)
+                best[label] = min(best[label], report["seconds"] / steps)
+    for label, *_ in runs:
+        print(f"{label:>28} {best[label]:7.3f} {best[label] / best['off']:6.2f}")
 
 
 def main() -> None:
@@ -154,15 +181,18 @@ def main() -> None:
     parser.add_argument("--mu", type=float, default=0.01)
     parser.add_argument("--k", type=int, default=10)
     parser.add_argument("--steps", type=int, default=20, help="training steps per setting")
+    parser.add_argument("--repeats", type=int, default=2, help="interleaved repetitions of each training run")
     parser.add_argument("--skip-train", action="store_true")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
+    os.environ.setdefault("TQDM_DISABLE", "1")  # the training runs' progress bars
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, mu = {args.mu}, k = {args.k}")
+    two_box_table(1500)
     operator_table(args.mu, args.k)
     regularizer_table(args.mu, args.k)
     if not args.skip_train:
-        training_table(args.steps, [(500, 4, 1), (250, 4, 1), (500, 4, 2), (500, 4, 4)])
+        training_table(args.steps, [(500, 4, 1), (250, 4, 1), (500, 4, 2), (500, 4, 4)], args.repeats)
 
 
 if __name__ == "__main__":

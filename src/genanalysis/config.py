@@ -344,6 +344,8 @@ def _cpu() -> Config:
         train=TrainConfig(steps=1500, shapes_per_batch=8, samples_per_shape=1024, lr_net=1e-3, lr_latent=5e-3,
                           lr_decay_every=600, checkpoint_every=250),
         fit=FitConfig(steps=200, lr=5e-3, samples_per_step=2048),
+        # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py)
+        regularizer=RegularizerConfig(every=2),
     )
 
 

@@ -70,7 +70,7 @@ class AAAPMatrices(NamedTuple):
     """(n,) penalty scale rho_i."""
 
 
-def local_systems(points: np.ndarray, nbhd: Neighborhoods, mu_r: float, mu_s: float,
+def _local_systems(points: np.ndarray, nbhd: Neighborhoods, mu_r: float, mu_s: float,
                   model: Model = "aaap", penalty: Penalty = "relative"):
     """Per-sample pieces: E (n, m, 3, p), edge weights w (n, m), G (n, p, p), rho (n,).
 
@@ -120,7 +120,7 @@ def aaap_matrices(points: np.ndarray, nbhd: Neighborhoods, mu_r: float = 1.0, mu
     n = len(points)
     index = nbhd.index
     m = index.shape[1]
-    E, w, G, rho = local_systems(points, nbhd, mu_r, mu_s, model, penalty)
+    E, w, G, rho = _local_systems(points, nbhd, mu_r, mu_s, model, penalty)
     p = G.shape[1]
     # W_i (p, m, 3): b_i = W_i d_local; slot 0 gets sum_j w E^T, slot s gets -w E^T.
     Et = np.swapaxes(E, -1, -2) * w[:, :, None, None]  # (n, m, p, 3)
