@@ -74,6 +74,20 @@ def test_largest_component_keeps_the_bigger_sphere():
     assert np.all(one.vertices[:, 0] < 0.0)  # only the big sphere, centred at x = -0.45
 
 
+def test_small_floaters_are_dropped_detached_parts_kept():
+    parts = [sphere(0.4, (-0.45, 0, 0)), sphere(0.2, (0.6, 0, 0)), sphere(0.06, (0.0, 0.8, 0.0))]
+
+    def three(x, z):
+        return torch.stack([p(x, z) for p in parts]).min(0).values
+
+    every = extract_mesh(three, torch.zeros(1), 48)
+    kept = extract_mesh(three, torch.zeros(1), 48, min_component_fraction=0.02)
+    assert len(trimesh.Trimesh(*every).split(only_watertight=False)) == 3
+    split = trimesh.Trimesh(*kept).split(only_watertight=False)
+    assert len(split) == 2  # the floater of radius 0.06 (< 2% of the faces) went, the detached sphere stayed
+    assert all(np.linalg.norm(p.vertices - [0, 0.8, 0], axis=1).min() > 0.3 for p in split)
+
+
 def test_empty_level_set_is_a_clear_error():
     with pytest.raises(EmptyLevelSetError, match="empty level set"):
         extract_mesh(lambda x, z: x.norm(dim=-1) + 1.0, torch.zeros(1), 16)

@@ -174,16 +174,13 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     assert not list(ws.checkpoints_dir.glob(".*"))  # no temporary files left
 
 
-def test_huge_learning_rate_ends_in_a_training_error_or_finite_weights(tmp_path):
+def test_huge_learning_rate_stops_with_a_training_error(tmp_path):
     ws = make_workspace(tmp_path / "ws")
     cfg = tiny(steps=30, checkpoint_every=10, lr_net=1e6, lr_latent=1e6)
-    try:
+    with pytest.raises(TrainingError, match="non-finite at step .*no checkpoint was written yet") as err:
         train_stage(ws, cfg)
-    except TrainingError as err:
-        assert "non-finite" in str(err)
-    if ws.last_checkpoint.exists():
-        state = load_checkpoint(ws.last_checkpoint, cfg)
-        assert all(torch.isfinite(v).all() for v in state["decoder"].values())
+    assert str(err.value).startswith(str(ws.checkpoints_dir))
+    assert not ws.last_checkpoint.exists()
 
 
 def test_checkpoint_from_another_config_is_refused(trained, tmp_path):

@@ -166,7 +166,11 @@ class ReconstructConfig:
     chunk: int = 65_536
     """Grid points evaluated per decoder call."""
     coarse_to_fine: bool = True
-    largest_component: bool = True
+    """Evaluate a 4x coarser grid first, then full resolution only near the surface."""
+    largest_component: bool = False
+    """Keep only the largest connected component (off: man-made shapes' thin parts may detach)."""
+    min_component_fraction: float = 0.01
+    """Drop components with fewer faces than this fraction of all faces (floaters)."""
 
 
 @dataclass
@@ -191,6 +195,11 @@ class MatchConfig:
     neighbours: int = 10
     """Pairs: each shape's nearest neighbours in latent space."""
     projection_tol: float = 1e-4
+    """Joint projection stops when max |g| falls below this."""
+    max_residual: float = 1e-2
+    """A pair whose final max |g| exceeds this failed to reach the target (skipped)."""
+    min_weight: float = 1e-3
+    """A pair whose mean weight is below this has no overlap (skipped)."""
 
 
 @dataclass
@@ -330,20 +339,20 @@ def _tiny() -> Config:
         fit=FitConfig(steps=40, lr=1e-2, samples_per_step=2048),
         tto=TTOConfig(steps=5),
         reconstruct=ReconstructConfig(resolution=32, chunk=16_384),
-        analysis=AnalysisConfig(num_points=300, num_fields=8),
-        match=MatchConfig(num_steps=2, neighbours=3),
+        analysis=AnalysisConfig(num_points=200, num_fields=8),
+        match=MatchConfig(num_steps=1, neighbours=1),
         segment=SegmentConfig(num_oversegments=12, num_similar=3),
     )
 
 
 def _cpu() -> Config:
-    # Stage I sized for a shared 2-core CPU: 1500 steps in ~5-12 min (bench/train.py chairs)
+    # Stage I sized for a shared 2-core CPU: ~10 min on 16 chairs (bench/train.py chairs)
     return Config(
         preset="cpu",
         model=ModelConfig(width=128, depth=4, latent_size=32),
-        train=TrainConfig(steps=1500, shapes_per_batch=8, samples_per_shape=1024, lr_net=1e-3, lr_latent=5e-3,
-                          lr_decay_every=600, checkpoint_every=250),
-        fit=FitConfig(steps=200, lr=5e-3, samples_per_step=2048),
+        train=TrainConfig(steps=2500, shapes_per_batch=8, samples_per_shape=2048, lr_net=1e-3, lr_latent=5e-3,
+                          lr_decay_every=1000, checkpoint_every=250),
+        fit=FitConfig(steps=400, lr=5e-3, samples_per_step=4096),
         # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py)
         regularizer=RegularizerConfig(every=2),
     )

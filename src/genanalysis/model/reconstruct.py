@@ -49,7 +49,8 @@ def sdf_grid(sdf_fn: SdfFn, z: Tensor, resolution: int, chunk: int = 65_536, coa
 
     With ``coarse_to_fine``, a grid ``coarse_factor`` times coarser is evaluated
     first; fine points are evaluated only in coarse cells with a sign change or a
-    corner within two cell diagonals of the surface, and elsewhere take the
+    corner within 1.5 cell diagonals of the surface (for a 1-Lipschitz SDF every
+    cell the surface crosses has a corner within one diagonal), and elsewhere take the
     trilinear interpolation of the coarse values (same sign, so no crossing there).
 
     Returns
@@ -71,7 +72,7 @@ def sdf_grid(sdf_fn: SdfFn, z: Tensor, resolution: int, chunk: int = 65_536, coa
     corners = np.stack([coarse[a:m - 1 + a, b:m - 1 + b, c:m - 1 + c]
                         for a in (0, 1) for b in (0, 1) for c in (0, 1)])
     diag = np.sqrt(3.0) * (caxis[1] - caxis[0])
-    near = (corners.min(0) <= 0) & (corners.max(0) >= 0) | (np.abs(corners).min(0) < 2.0 * diag)
+    near = (corners.min(0) <= 0) & (corners.max(0) >= 0) | (np.abs(corners).min(0) < 1.5 * diag)
     mask = np.zeros((resolution,) * 3, dtype=bool)
     for i, j, k in np.argwhere(near):
         mask[coarse_idx[i]:coarse_idx[i + 1] + 1, coarse_idx[j]:coarse_idx[j + 1] + 1,
@@ -81,7 +82,8 @@ def sdf_grid(sdf_fn: SdfFn, z: Tensor, resolution: int, chunk: int = 65_536, coa
 
 
 def extract_mesh(sdf_fn: SdfFn, z: Tensor, resolution: int = 128, chunk: int = 65_536,
-                 coarse_to_fine: bool = True, largest_component: bool = True, bound: float = 1.0) -> Mesh:
+                 coarse_to_fine: bool = True, largest_component: bool = False, bound: float = 1.0,
+                 min_component_fraction: float = 0.0) -> Mesh:
     """Marching-cubes mesh of ``sdf_fn(., z) = 0`` over [-bound, bound]^3.
 
     Parameters
@@ -92,6 +94,8 @@ def extract_mesh(sdf_fn: SdfFn, z: Tensor, resolution: int = 128, chunk: int = 6
     chunk : points per ``sdf_fn`` call.
     coarse_to_fine : see :func:`sdf_grid`.
     largest_component : keep only the connected component with the most faces.
+    min_component_fraction : drop components with fewer faces than this fraction of
+        all faces (small floaters); the largest component is always kept.
 
     Returns
     -------
@@ -111,10 +115,16 @@ def extract_mesh(sdf_fn: SdfFn, z: Tensor, resolution: int = 128, chunk: int = 6
     verts = verts.astype(np.float64) - bound
     # with the default gradient_direction="descent", triangles face increasing values (outwards)
     mesh = trimesh.Trimesh(verts, faces.astype(np.int64), process=True)
-    if largest_component and len(mesh.faces):
+    if (largest_component or min_component_fraction > 0) and len(mesh.faces):
         parts = mesh.split(only_watertight=False)
         if len(parts) > 1:
-            mesh = max(parts, key=lambda p: len(p.faces))
+            parts = sorted(parts, key=lambda p: len(p.faces), reverse=True)
+            if largest_component:
+                parts = parts[:1]
+            else:
+                total = sum(len(p.faces) for p in parts)
+                parts = [parts[0]] + [p for p in parts[1:] if len(p.faces) >= min_component_fraction * total]
+            mesh = trimesh.util.concatenate(parts)
     return Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
 
 
@@ -171,7 +181,8 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
             continue
         try:
             z = torch.from_numpy(read_latent(ws, shape_id)).to(device)
-            mesh = extract_mesh(model.decoder, z, rc.resolution, rc.chunk, rc.coarse_to_fine, rc.largest_component)
+            mesh = extract_mesh(model.decoder, z, rc.resolution, rc.chunk, rc.coarse_to_fine, rc.largest_component,
+                                min_component_fraction=rc.min_component_fraction)
         except GenAnalysisError as err:
             path = ws.reconstruction(shape_id)
             report["failed"][shape_id] = f"{path}: {err.problem}" if err.path is None else str(err)
@@ -208,7 +219,8 @@ def interpolate_stage(ws: Workspace | str | Path, cfg: Config, source: str, targ
     paths = []
     for k, t in enumerate(tqdm(np.linspace(0.0, 1.0, steps), desc="interpolate")):
         z = ((1 - t) * za + t * zb).to(device)
-        mesh = extract_mesh(model.decoder, z, rc.resolution, rc.chunk, rc.coarse_to_fine, rc.largest_component)
+        mesh = extract_mesh(model.decoder, z, rc.resolution, rc.chunk, rc.coarse_to_fine, rc.largest_component,
+                                min_component_fraction=rc.min_component_fraction)
         path = folder / f"t_{k:03d}.ply"
         write_ply(path, mesh)
         paths.append(str(path))
