@@ -1,0 +1,190 @@
+"""The ``analyze`` stage: Stage II for every shape with a code (DESIGN §6).
+
+For each shape: n samples on its reconstruction (area samples, farthest-point
+subsampling, Newton projection onto g(., z) = 0; marching cubes of g when no
+reconstruction exists), the AAAP operator M and energy L at them, the smallest
+eigen-fields of H = Mᵀ L M and the affine-fit distance D. Written to
+``WS/analysis/<id>.npz``:
+
+    points (n, 3) float32       samples, normalised frame
+    normals (n, 3) float32      unit ∇_x g at the samples
+    fields (l, n, 3) float32    u_l = M v_l
+    eigenvalues (l,) float64
+    D (n, n) float32            affine-fit distance
+    neighbors (n, k) int64      AAAP neighbourhoods without the sample itself; -1 = dropped
+    max_residual ()             max |g| at the samples
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse.csgraph
+import torch
+import trimesh
+from tqdm import tqdm
+
+from genanalysis.config import Config
+from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.workspace import Workspace, atomic_save_npz, shard_items
+
+
+def load_stage_model(ws: Workspace, cfg: Config, device: torch.device | str = "cpu"):
+    """The decoder later stages use: ``WS/checkpoints/tto.pt`` when it exists, else ``last.pt``."""
+    from genanalysis.model.checkpoint import load_trained
+
+    path = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
+    return load_trained(ws, cfg, device, path=path)
+
+
+def shape_seed(shape_id: str, seed: int = 0) -> int:
+    """A deterministic per-shape seed (CRC32 of the id mixed with ``seed``)."""
+    return (zlib.crc32(shape_id.encode()) ^ (seed * 0x9E3779B1)) & 0x7FFFFFFF
+
+
+def read_reconstruction(path: Path) -> trimesh.Trimesh:
+    """The reconstruction mesh; InputError naming the file when it is empty or has several components."""
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except (OSError, ValueError, KeyError, IndexError) as err:
+        raise InputError(f"cannot read reconstruction ({err})", path) from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or mesh.area <= 0:
+        raise InputError("empty reconstruction (no triangles): the level set g(., z) = 0 is empty", path)
+    count = len(trimesh.graph.connected_components(mesh.face_adjacency, nodes=np.arange(len(mesh.faces))))
+    if count > 1:
+        raise InputError(f"the level set has {count} connected components (expected one shape)", path)
+    return mesh
+
+
+def surface_samples(sdf, z: torch.Tensor, mesh: trimesh.Trimesh | None, n: int, *, seed: int = 0,
+                    oversample: int = 10, newton_steps: int = 3, resolution: int = 64) -> np.ndarray:
+    """n samples on g(., z) = 0: area samples of ``mesh`` + FPS + Newton, or marching cubes without one.
+
+    Parameters
+    ----------
+    sdf : callable (x (n, 3), z) -> (n,) torch SDF.
+    z : (q,) code.
+    mesh : reconstruction in the normalised frame, or None.
+    n : number of samples.
+
+    Returns
+    -------
+    (n, 3) float64 array.
+    """
+    from genanalysis.aaap.surface import farthest_point_sampling, marching_cubes_points, newton_project
+
+    if mesh is None:
+        p = marching_cubes_points(sdf, z, n, resolution=resolution, newton_steps=newton_steps, seed=seed)
+        return p.detach().cpu().double().numpy()
+    dense, _ = trimesh.sample.sample_surface(mesh, max(n * oversample, n), seed=seed)
+    idx = farthest_point_sampling(dense, n)
+    p = torch.as_tensor(dense[idx], dtype=z.dtype, device=z.device)
+    spacing = float(np.sqrt(mesh.area / max(n, 1)))
+    p = newton_project(sdf, p, z, steps=newton_steps, max_step=spacing)
+    return p.detach().cpu().double().numpy()
+
+
+def analyze_shape(sdf, z: torch.Tensor, points: np.ndarray, cfg: Config) -> dict[str, np.ndarray]:
+    """Stage II of one shape at given samples (the arrays saved in WS/analysis/<id>.npz).
+
+    Parameters
+    ----------
+    sdf : callable torch SDF family; z : (q,) code; points : (n, 3) samples on g(., z) = 0.
+    cfg : config (``analysis`` section; AAAP settings from ``regularizer``).
+    """
+    from genanalysis.aaap.operator import aaap_operator
+    from genanalysis.aaap.surface import sdf_gradients
+    from genanalysis.analysis.distance import affine_fit_distance
+    from genanalysis.analysis.variation import variation_fields
+
+    ac, rc = cfg.analysis, cfg.regularizer
+    op = aaap_operator(sdf, z, points, k=ac.k, mu_r=rc.mu_r, mu_s=rc.mu_s, model=rc.model, penalty=rc.penalty,
+                       max_angle=rc.max_angle)
+    num_fields = min(ac.num_fields, op.M.shape[2])
+    var = variation_fields(op.M, op.solver.L, num_fields, generalized=ac.generalized)
+    nb = op.solver.neighborhoods
+    neighbors = np.where(nb.mask[:, 1:], nb.index[:, 1:], -1).astype(np.int64)
+    D = affine_fit_distance(points, var.fields, var.eigenvalues, neighbors, sym_penalty=ac.fit_penalty)
+    normals = op.normals / np.linalg.norm(op.normals, axis=1, keepdims=True)
+    g = sdf_gradients(sdf, torch.as_tensor(points, dtype=z.dtype, device=z.device), z, with_grad_z=False).values
+    return {"points": points.astype(np.float32), "normals": normals.astype(np.float32),
+            "fields": var.fields.astype(np.float32), "eigenvalues": var.eigenvalues.astype(np.float64),
+            "D": D.astype(np.float32), "neighbors": neighbors,
+            "max_residual": np.float64(g.abs().max().item())}
+
+
+def read_analysis(ws: Workspace, shape_id: str) -> dict[str, np.ndarray]:
+    """The arrays of WS/analysis/<id>.npz (WorkspaceError when missing or incomplete)."""
+    path = ws.require(ws.analysis(shape_id), f"analysis of shape {shape_id!r}", "genanalysis analyze")
+    try:
+        with np.load(path) as data:
+            out = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as err:
+        raise WorkspaceError(f"unreadable analysis ({err})", path) from None
+    missing = [k for k in ("points", "normals", "D", "neighbors") if k not in out]
+    if missing:
+        raise WorkspaceError(f"analysis lacks {', '.join(missing)}", path)
+    return out
+
+
+def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None,
+                  shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
+    """Write WS/analysis/<id>.npz for every shape with a code (default) or ``shape_ids``.
+
+    Existing outputs are skipped unless ``force``. A shape that fails (no code, empty
+    reconstruction, several components, degenerate operator) is reported and skipped.
+
+    Returns
+    -------
+    dict with ``done``, ``skipped`` (ids) and ``failed`` (id -> one-line message).
+    """
+    from genanalysis.model.device import resolve_device
+    from genanalysis.model.reconstruct import read_latent
+
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    records = {str(r["id"]): r for r in ws.read_shapes()}
+    if shape_ids is None:
+        shape_ids = [i for i in records if ws.latent(i).exists()]
+        if not shape_ids:
+            raise WorkspaceError("no codes to analyse (run `genanalysis fit` first)", ws.latents_dir)
+    unknown = [i for i in shape_ids if i not in records]
+    if unknown:
+        raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
+    todo = shard_items(list(shape_ids), shard)
+    report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
+    pending = [i for i in todo if force or not ws.analysis(i).exists()]
+    report["skipped"] = [i for i in todo if i not in pending]
+    if not pending:
+        return report
+    device = resolve_device(cfg.device)
+    model = load_stage_model(ws, cfg, device)
+    ac = cfg.analysis
+    for shape_id in tqdm(pending, desc="analyze"):
+        try:
+            z = torch.from_numpy(read_latent(ws, shape_id)).to(device)
+            recon = ws.reconstruction(shape_id)
+            mesh = read_reconstruction(recon) if recon.exists() else None
+            points = surface_samples(model.decoder, z, mesh, ac.num_points, seed=shape_seed(shape_id),
+                                     resolution=cfg.reconstruct.resolution)
+            if mesh is None:
+                _check_connected(points, ac.k, ws.analysis(shape_id))
+            arrays = analyze_shape(model.decoder, z, points, cfg)
+        except GenAnalysisError as err:
+            message = f"{ws.analysis(shape_id)}: {err.problem}" if err.path is None else str(err)
+            report["failed"][shape_id] = message
+            tqdm.write(f"genanalysis: skipped {shape_id}: {message}")
+            continue
+        atomic_save_npz(ws.analysis(shape_id), **arrays)
+        report["done"].append(shape_id)
+    return report
+
+
+def _check_connected(points: np.ndarray, k: int, path: Path) -> None:
+    from genanalysis.segmentation.graph import knn_graph
+
+    count, _ = scipy.sparse.csgraph.connected_components(knn_graph(points, k), directed=False)
+    if count > 1:
+        raise InputError(f"the level set has {count} connected components (expected one shape)", path)

@@ -1,0 +1,178 @@
+"""The ``match`` stage: Stage III for pairs of analysed shapes (DESIGN §7).
+
+For a pair (source, target) the source's analysis samples are carried through
+the intermediate codes onto g(., z_target) = 0 (:func:`match_shapes`); each
+carried point gets the index of the nearest target analysis sample. Written to
+``WS/matches/<src>__<tgt>.npz``:
+
+    source_points (n, 3) float32   the source's analysis samples
+    target_points (n, 3) float32   where they land on the target (normalised frame)
+    nearest (n,) int64             nearest target analysis sample
+    weight (n,) float32            confidence w in [0, 1]; 0 where the point landed off the target
+    distortion (n,) float32        accumulated distortion e_i
+    max_residual ()                max |g(., z_target)| of the landed points
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+from genanalysis.config import Config
+from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.workspace import Workspace, atomic_save_npz, shard_items
+
+
+def latent_neighbour_pairs(ids: list[str], codes: np.ndarray, neighbours: int) -> list[tuple[str, str]]:
+    """Ordered pairs: each shape with its ``neighbours`` nearest shapes in latent space, both directions.
+
+    Parameters
+    ----------
+    ids : S shape ids; codes : (S, q) float array, row s the code of ids[s];
+    neighbours : nearest shapes per shape (clipped to S - 1).
+
+    Returns
+    -------
+    Sorted list of distinct (source, target) id pairs, source != target.
+    """
+    codes = np.asarray(codes, dtype=np.float64)
+    if codes.ndim != 2 or len(codes) != len(ids):
+        raise InputError(f"codes must have shape ({len(ids)}, q), got {codes.shape}")
+    k = min(int(neighbours), len(ids) - 1)
+    if k < 1:
+        return []
+    _, idx = cKDTree(codes).query(codes, k + 1)
+    pairs = set()
+    for a, row in enumerate(np.atleast_2d(idx)):
+        for b in row:
+            if int(b) != a:
+                pairs.add((ids[a], ids[int(b)]))
+                pairs.add((ids[int(b)], ids[a]))
+    return sorted(pairs)
+
+
+def parse_pairs(text: str) -> list[tuple[str, str]]:
+    """``"a:b,c:d"`` -> [("a", "b"), ("c", "d")] (WorkspaceError on a malformed item)."""
+    pairs = []
+    for item in (s for s in text.split(",") if s):
+        parts = item.split(":")
+        if len(parts) != 2 or not all(parts) or parts[0] == parts[1]:
+            raise WorkspaceError(f"--pairs items must look like source:target with two different ids, got {item!r}")
+        pairs.append((parts[0], parts[1]))
+    return pairs
+
+
+def landed_weights(target_points: np.ndarray, weight: np.ndarray, target_samples: np.ndarray,
+                   factor: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest target sample of every landed point; weight 0 where it lies far from every sample.
+
+    "Far" is more than ``factor`` times the mean nearest-neighbour spacing of the target samples.
+
+    Returns
+    -------
+    nearest (n,) int64 and the weights (n,) float64.
+    """
+    tree = cKDTree(target_samples)
+    dist, nearest = tree.query(target_points)
+    spacing = float(np.mean(tree.query(target_samples, 2)[0][:, 1]))
+    w = np.where(dist <= factor * spacing, weight, 0.0)
+    return nearest.astype(np.int64), w
+
+
+def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict, target: dict, cfg: Config,
+               path: Path) -> dict[str, np.ndarray]:
+    """Match the analysis samples of ``source`` onto ``target`` (dicts of :func:`read_analysis`).
+
+    Raises InputError naming ``path`` when the projection does not reach the target
+    level set (max |g| > ``match.max_residual``) or no point lands on it with weight.
+    """
+    from genanalysis.matching.propagate import match_shapes
+
+    rc, mc = cfg.regularizer, cfg.match
+    result = match_shapes(sdf, z_source, z_target, source["points"].astype(np.float64), num_steps=mc.num_steps,
+                          k=cfg.analysis.k, mu_r=rc.mu_r, mu_s=rc.mu_s, model=rc.model, penalty=rc.penalty,
+                          tol=mc.projection_tol)
+    if not np.isfinite(result.points).all() or not np.isfinite(result.max_residual):
+        raise InputError("projection onto the target diverged (non-finite points)", path)
+    if result.max_residual > mc.max_residual:
+        raise InputError(f"projection failed: max |g| = {result.max_residual:.3g} > {mc.max_residual:g} "
+                         f"on the target level set (no overlap)", path)
+    nearest, weight = landed_weights(result.points, result.weight, target["points"].astype(np.float64))
+    if float(np.mean(weight)) < mc.min_weight:
+        raise InputError(f"no overlap: mean weight {float(np.mean(weight)):.3g} < {mc.min_weight:g}", path)
+    return {"source_points": source["points"].astype(np.float32),
+            "target_points": result.points.astype(np.float32), "nearest": nearest,
+            "weight": weight.astype(np.float32), "distortion": result.distortion.astype(np.float32),
+            "max_residual": np.float64(result.max_residual)}
+
+
+def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]:
+    path = ws.require(ws.match(source, target), f"match {source} -> {target}", "genanalysis match")
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError) as err:
+        raise WorkspaceError(f"unreadable match ({err})", path) from None
+
+
+def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,
+                shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
+    """Write WS/matches/<src>__<tgt>.npz for ``pairs`` (default: latent-space neighbours of analysed shapes).
+
+    Returns
+    -------
+    dict with ``done``, ``skipped`` (pairs as "src:tgt"), ``failed`` ("src:tgt" -> message),
+    ``pairs`` (all pairs considered) and ``max_residual`` (largest max |g| of the pairs done here).
+    """
+    from genanalysis.analysis.stage import load_stage_model, read_analysis
+    from genanalysis.model.device import resolve_device
+    from genanalysis.model.reconstruct import read_latent
+
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    records = {str(r["id"]): r for r in ws.read_shapes()}
+    analysed = [i for i in records if ws.analysis(i).exists()]
+    if pairs is None:
+        if len(analysed) < 2:
+            raise WorkspaceError("fewer than two analysed shapes to match (run `genanalysis analyze` first)",
+                                 ws.analysis_dir)
+        codes = np.stack([read_latent(ws, i) for i in analysed])
+        pairs = latent_neighbour_pairs(analysed, codes, cfg.match.neighbours)
+    else:
+        unknown = sorted({i for p in pairs for i in p if i not in records})
+        if unknown:
+            raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
+    todo = shard_items(list(pairs), shard)
+    report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}, "pairs": [f"{a}:{b}" for a, b in pairs],
+                              "max_residual": None}
+    pending = [p for p in todo if force or not ws.match(*p).exists()]
+    report["skipped"] = [f"{a}:{b}" for a, b in todo if (a, b) not in pending]
+    if not pending:
+        return report
+    device = resolve_device(cfg.device)
+    model = load_stage_model(ws, cfg, device)
+    cache: dict[str, dict] = {}
+    residuals = []
+    for a, b in tqdm(pending, desc="match"):
+        name, path = f"{a}:{b}", ws.match(a, b)
+        try:
+            for i in (a, b):
+                if i not in cache:
+                    cache[i] = read_analysis(ws, i)
+            za = torch.from_numpy(read_latent(ws, a)).to(device)
+            zb = torch.from_numpy(read_latent(ws, b)).to(device)
+            arrays = match_pair(model.decoder, za, zb, cache[a], cache[b], cfg, path)
+        except GenAnalysisError as err:
+            message = f"{path}: {err.problem}" if err.path is None else str(err)
+            report["failed"][name] = message
+            tqdm.write(f"genanalysis: skipped pair {name}: {message}")
+            continue
+        atomic_save_npz(path, **arrays)
+        residuals.append(float(arrays["max_residual"]))
+        report["done"].append(name)
+    report["max_residual"] = max(residuals) if residuals else None
+    return report

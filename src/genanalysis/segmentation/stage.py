@@ -1,0 +1,208 @@
+"""The ``segment`` and ``export-labels`` stages: Stage IV over the analysed collection (DESIGN §8).
+
+``segment`` over-segments every analysed shape (``WS/segmentation/overseg/<id>.npy``),
+links the segments of similar shapes through the Stage III matches, co-segments
+the collection and writes
+
+    WS/segmentation/labels/<id>.npy   part per analysis sample, (n,) int64
+    WS/segmentation/input/<id>.npy    part per input point (point clouds) or face (meshes), input order
+    WS/segmentation/ply/<id>.ply      the input shape in the normalised frame, labelled
+    WS/segmentation/summary.json      num_parts, ids, per-shape label counts, settings
+
+``export-labels`` writes ``<id>.txt`` (one integer per input point or face) to a folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from genanalysis.config import Config
+from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, read_json
+
+
+def record_entry(record: dict[str, Any]):
+    """The :class:`~genanalysis.io.Entry` of a shapes.json record (to re-read the input shape)."""
+    from genanalysis.io.dataset import Entry
+
+    return Entry(id=str(record["id"]), path=str(record.get("source_path") or record["source"]),
+                 category=record.get("category"), split=record.get("official_split"),
+                 format=str(record["format"]), files=dict(record.get("files") or {}), key=record.get("key"))
+
+
+def read_input_shape(record: dict[str, Any]):
+    """The input shape of a record, with its points in the normalised frame ``(x - center) * scale``."""
+    from genanalysis.io.dataset import load
+
+    shape = load(record_entry(record))
+    if record.get("center") is None or record.get("scale") is None:
+        raise WorkspaceError(f"shape {record['id']!r} has no stored center/scale")
+    shape.points = (np.asarray(shape.points, np.float64) - np.asarray(record["center"], np.float64)) \
+        * float(record["scale"])
+    return shape
+
+
+def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray) -> np.ndarray:
+    """Labels of the input shape's faces (meshes) or points (point clouds), nearest sample in the normalised frame."""
+    from genanalysis.segmentation.transfer import transfer_face_labels, transfer_point_labels
+
+    if shape.faces is not None and len(shape.faces):
+        return transfer_face_labels(sample_points, sample_labels, shape.points, np.asarray(shape.faces, np.int64))
+    return transfer_point_labels(sample_points, sample_labels, shape.points)
+
+
+def shape_distance(analysis: dict[str, np.ndarray], tangent_cue: bool) -> np.ndarray:
+    """D of the analysis, or the No-TanAnal normal-angle distance when ``tangent_cue`` is False."""
+    from genanalysis.analysis.angle_distance import normal_angle_distance
+
+    if tangent_cue:
+        return np.asarray(analysis["D"], np.float64)
+    return np.asarray(normal_angle_distance(analysis["points"], analysis["normals"], analysis["neighbors"]),
+                      np.float64)
+
+
+def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
+    sc = cfg.segment
+    return {"num_oversegments": sc.num_oversegments, "num_similar": sc.num_similar, "cross_weight": sc.cross_weight,
+            "tangent_cue": sc.tangent_cue, "requested_parts": num_parts, "max_parts": sc.max_parts,
+            "k": cfg.analysis.k}
+
+
+def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
+                  force: bool = False) -> dict[str, Any]:
+    """Co-segment every analysed shape; see the module docstring for the outputs.
+
+    Parameters
+    ----------
+    num_parts : K, or None for ``cfg.segment.num_parts`` (None there: chosen automatically).
+    force : redo even when summary.json already covers the analysed shapes with the same settings.
+
+    Returns
+    -------
+    dict with ``num_parts``, ``ids``, ``skipped`` (bool), ``failed`` (id -> message: input shapes
+    whose labels could not be mapped back).
+
+    Raises
+    ------
+    ConfigError when ``num_parts`` exceeds what the collection allows (nothing is written).
+    """
+    from genanalysis.analysis.stage import read_analysis
+    from genanalysis.matching.stage import read_match
+    from genanalysis.segmentation.affinity import Correspondence
+    from genanalysis.segmentation.cosegment import cosegment
+    from genanalysis.segmentation.overseg import oversegment
+
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    sc = cfg.segment
+    num_parts = sc.num_parts if num_parts is None else num_parts
+    records = {str(r["id"]): r for r in ws.read_shapes()}
+    ids = [i for i in records if ws.analysis(i).exists()]
+    if not ids:
+        raise WorkspaceError("no analysed shapes to segment (run `genanalysis analyze` first)", ws.analysis_dir)
+    settings = _settings(cfg, num_parts)
+    if not force and ws.segmentation_summary.exists():
+        summary = read_json(ws.segmentation_summary)
+        if summary.get("ids") == ids and summary.get("settings") == settings \
+                and all(ws.segmentation_labels(i).exists() for i in ids):
+            return {"num_parts": summary["num_parts"], "ids": ids, "skipped": True, "failed": summary.get("failed", {})}
+
+    analyses = [read_analysis(ws, i) for i in ids]
+    counts = [len(a["points"]) for a in analyses]
+    m = sc.num_oversegments
+    if m < 1:
+        raise ConfigError(f"segment.num_oversegments = {m} must be >= 1")
+    total = sum(min(m, c) for c in counts)
+    if num_parts is not None:
+        if num_parts < 1:
+            raise ConfigError(f"--parts {num_parts}: need at least 1 part", ws.segmentation_dir)
+        if num_parts > total:
+            raise ConfigError(f"--parts {num_parts} is larger than possible: the collection has {total} "
+                              f"over-segments ({len(ids)} shapes x at most {m})", ws.segmentation_dir)
+    distances, segments = [], []
+    for shape_id, a in tqdm(list(zip(ids, analyses)), desc="over-segment"):
+        D = shape_distance(a, sc.tangent_cue)
+        seg_path = ws.segmentation_overseg(shape_id)
+        seg = None
+        if seg_path.exists() and not force:
+            seg = np.load(seg_path)
+            if seg.shape != (len(a["points"]),) or seg.max() + 1 != min(m, len(a["points"])):
+                seg = None
+        if seg is None:
+            seg = oversegment(D, a["points"], min(m, len(a["points"])), k=cfg.analysis.k)
+            atomic_save_npy(seg_path, seg.astype(np.int64))
+        distances.append(D)
+        segments.append(seg)
+    index = {i: s for s, i in enumerate(ids)}
+    correspondences = {}
+    for a in ids:
+        for b in ids:
+            if a != b and ws.match(a, b).exists():
+                mt = read_match(ws, a, b)
+                nearest = np.asarray(mt["nearest"], np.int64)
+                if nearest.shape != (counts[index[a]],) or (nearest.size and nearest.max() >= counts[index[b]]):
+                    tqdm.write(f"genanalysis: ignored {ws.match(a, b)}: it does not fit the current analyses")
+                    continue
+                correspondences[(index[a], index[b])] = Correspondence(nearest, np.asarray(mt["weight"], np.float64))
+    result = cosegment(distances, segments, [a["points"] for a in analyses], correspondences,
+                       num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
+                       max_parts=sc.max_parts, k=cfg.analysis.k)
+    failed: dict[str, str] = {}
+    per_shape: dict[str, dict[str, int]] = {}
+    for shape_id, a, labels in zip(ids, analyses, result.sample_labels):
+        labels = np.asarray(labels, np.int64)
+        atomic_save_npy(ws.segmentation_labels(shape_id), labels)
+        per_shape[shape_id] = {str(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
+        try:
+            _write_input_labels(ws, records[shape_id], a["points"], labels)
+        except GenAnalysisError as err:
+            failed[shape_id] = str(err)
+            tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
+    summary = {"num_parts": int(result.num_parts), "ids": ids, "label_counts": per_shape,
+               "matches_used": len(correspondences), "settings": settings, "failed": failed,
+               "fps_radii": np.asarray(result.fps_radii, np.float64).tolist()}
+    atomic_write_json(ws.segmentation_summary, summary)
+    return {"num_parts": int(result.num_parts), "ids": ids, "skipped": False, "failed": failed,
+            "done": ids}
+
+
+def _write_input_labels(ws: Workspace, record: dict[str, Any], sample_points: np.ndarray,
+                        sample_labels: np.ndarray) -> None:
+    from genanalysis.io.writers import write_ply
+
+    shape = read_input_shape(record)
+    labels = input_labels(shape, sample_points, sample_labels)
+    atomic_save_npy(ws.segmentation_input_labels(str(record["id"])), labels)
+    is_mesh = shape.faces is not None and len(shape.faces) > 0
+    write_ply(ws.segmentation_ply(str(record["id"])), shape.points, shape.faces if is_mesh else None,
+              labels=labels, label_on="face" if is_mesh else "vertex")
+
+
+def export_labels(ws: Workspace | str | Path, out: str | Path | None = None) -> dict[str, Any]:
+    """Write ``<out>/<id>.txt`` (default WS/segmentation/export): one label per input point or face.
+
+    Returns
+    -------
+    dict with ``out`` (folder), ``written`` (ids) and ``counts`` (id -> number of labels).
+    """
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws.require(ws.segmentation_summary, "segmentation", "genanalysis segment")
+    summary = read_json(ws.segmentation_summary)
+    folder = Path(out) if out is not None else ws.exported_labels_dir
+    if folder.exists() and not folder.is_dir():
+        raise InputError("is not a folder", folder)
+    written, counts = [], {}
+    for shape_id in summary.get("ids", []):
+        path = ws.segmentation_input_labels(shape_id)
+        if not path.exists():
+            continue
+        labels = np.load(path)
+        atomic_write_text(folder / f"{shape_id}.txt", "".join(f"{int(v)}\n" for v in labels))
+        written.append(shape_id)
+        counts[shape_id] = int(labels.size)
+    if not written:
+        raise WorkspaceError("no per-input labels to export (rerun `genanalysis segment`)", ws.segmentation_dir)
+    return {"out": str(folder), "written": written, "counts": counts}

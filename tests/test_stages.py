@@ -1,0 +1,267 @@
+"""Stages II-IV on a workspace: analyze, match, segment, export-labels, procedural-gt / coseg protocols."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from genanalysis.analysis.stage import analyze_stage, load_stage_model, read_analysis
+from genanalysis.cli import main
+from genanalysis.config import preset
+from genanalysis.errors import ConfigError, WorkspaceError
+from genanalysis.evaluation.procedural import true_matches
+from genanalysis.evaluation.stage import evaluate_stage
+from genanalysis.matching.stage import latent_neighbour_pairs, match_stage, parse_pairs, read_match
+from genanalysis.model.fit import fit_stage
+from genanalysis.model.reconstruct import reconstruct_stage
+from genanalysis.model.train import train_stage
+from genanalysis.pipeline import apply_overrides
+from genanalysis.procedural.folder import read_procedural
+from genanalysis.sdf.prepare import prepare_stage
+from genanalysis.segmentation.stage import export_labels, segment_stage
+from genanalysis.workspace import Workspace
+
+
+def _cfg():
+    cfg = preset("tiny")
+    cfg.train.steps = 30
+    cfg.train.checkpoint_every = 30
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def ws(tmp_path_factory):
+    """A tiny workspace of 3 procedural chairs, trained and reconstructed, with Stages II-IV run."""
+    root = tmp_path_factory.mktemp("stages") / "ws"
+    cfg = _cfg()
+    prepare_stage("builtin:chair:3", root, cfg)
+    train_stage(root, cfg)
+    fit_stage(root, cfg)
+    reconstruct_stage(root, cfg)
+    analyze_stage(root, cfg)
+    match_stage(root, cfg)
+    segment_stage(root, cfg)
+    return Workspace(root)
+
+
+def _copy(ws: Workspace, tmp_path) -> Workspace:
+    dst = tmp_path / "copy"
+    shutil.copytree(ws.root, dst)
+    # records point at the builtin folder inside the original workspace; that is fine (read-only)
+    return Workspace(dst)
+
+
+# ------------------------------------------------------------------ pure helpers
+def test_latent_neighbour_pairs_match_brute_force():
+    rng = np.random.default_rng(0)
+    codes = rng.normal(size=(7, 4))
+    ids = [f"s{i}" for i in range(7)]
+    for k in (1, 2, 6, 10):
+        pairs = set(latent_neighbour_pairs(ids, codes, k))
+        d = np.linalg.norm(codes[:, None] - codes[None], axis=-1)
+        expect = set()
+        for a in range(7):
+            for b in np.argsort(d[a])[1:min(k, 6) + 1]:
+                expect |= {(ids[a], ids[b]), (ids[b], ids[a])}
+        assert pairs == expect
+    assert latent_neighbour_pairs(["a"], codes[:1], 3) == []
+
+
+def test_parse_pairs_and_bad_items():
+    assert parse_pairs("a:b,c:d") == [("a", "b"), ("c", "d")]
+    for bad in ("a", "a:a", "a:b:c", ":b"):
+        with pytest.raises(WorkspaceError, match="source:target"):
+            parse_pairs(bad)
+
+
+def test_config_overrides():
+    cfg = apply_overrides(preset("tiny"), ["segment.tangent_cue=false", "analysis.num_points=50",
+                                           "regularizer.enabled=false", "tto.weighting=false",
+                                           "segment.num_parts=null"])
+    assert cfg.segment.tangent_cue is False and cfg.analysis.num_points == 50
+    assert cfg.regularizer.enabled is False and cfg.tto.weighting is False and cfg.segment.num_parts is None
+    assert cfg.preset == "tiny" and cfg.train.steps == preset("tiny").train.steps
+    with pytest.raises(ConfigError, match="unknown key"):
+        apply_overrides(preset("tiny"), ["segment.nope=1"])
+    with pytest.raises(ConfigError, match="key=value"):
+        apply_overrides(preset("tiny"), ["segment.tangent_cue"])
+    with pytest.raises(ConfigError, match="true or false"):
+        apply_overrides(preset("tiny"), ["segment.tangent_cue=3"])
+
+
+# ------------------------------------------------------------------- Stage II
+def test_analysis_outputs(ws):
+    cfg = _cfg()
+    model = load_stage_model(ws, cfg)
+    ids = [r["id"] for r in ws.read_shapes()]
+    for shape_id in ids:
+        a = read_analysis(ws, shape_id)
+        n = cfg.analysis.num_points
+        assert a["points"].shape == (n, 3) and a["points"].dtype == np.float32
+        assert a["fields"].shape == (cfg.analysis.num_fields, n, 3)
+        assert np.all(np.diff(a["eigenvalues"]) >= -1e-9)
+        D = a["D"]
+        assert D.shape == (n, n) and D.dtype == np.float32
+        np.testing.assert_allclose(D, D.T, atol=1e-6)
+        assert np.all(np.diag(D) == 0) and np.all(D >= 0)
+        nb = a["neighbors"]
+        assert nb.shape == (n, cfg.analysis.k) and nb.max() < n and nb.min() >= -1
+        assert not np.any(nb == np.arange(n)[:, None])
+        np.testing.assert_allclose(np.linalg.norm(a["normals"], axis=1), 1.0, atol=1e-5)
+        # the samples lie on the zero level set of the stage's decoder
+        z = torch.from_numpy(np.load(ws.latent(shape_id)))
+        g = model.decoder(torch.from_numpy(a["points"]).float(), z).detach().abs().max().item()
+        assert g < 1e-3 and float(a["max_residual"]) < 1e-3
+    again = analyze_stage(ws, cfg)
+    assert again["done"] == [] and sorted(again["skipped"]) == sorted(ids)
+
+
+def _two_component_mesh():
+    a = trimesh.creation.box((0.3, 0.3, 0.3))
+    b = trimesh.creation.box((0.3, 0.3, 0.3))
+    b.apply_translation((0.6, 0, 0))
+    return trimesh.util.concatenate([a, b])
+
+
+def test_analyze_skips_empty_and_disconnected_reconstructions(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    ids = [r["id"] for r in cws.read_shapes()]
+    before = {i: cws.analysis(i).read_bytes() for i in ids}
+    trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)).export(cws.reconstruction(ids[1]), file_type="ply")
+    _two_component_mesh().export(cws.reconstruction(ids[2]), file_type="ply")
+    report = analyze_stage(cws, _cfg(), force=True)
+    assert report["done"] == [ids[0]]
+    assert set(report["failed"]) == {ids[1], ids[2]}
+    assert str(cws.reconstruction(ids[1])) in report["failed"][ids[1]] and "empty" in report["failed"][ids[1]]
+    assert "2 connected components" in report["failed"][ids[2]]
+    assert all("\n" not in m for m in report["failed"].values())
+    # failed shapes keep their previous outputs untouched
+    for i in ids[1:]:
+        assert cws.analysis(i).read_bytes() == before[i]
+
+
+def test_analyze_cli_bad_workspace(tmp_path, capsys):
+    assert main(["analyze", "--workspace", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("genanalysis: error: ") and "shapes.json" in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------- Stage III
+def test_match_outputs(ws):
+    cfg = _cfg()
+    ids = [r["id"] for r in ws.read_shapes()]
+    files = sorted(ws.matches_dir.glob("*.npz"))
+    assert files
+    for f in files:
+        a, b = f.stem.split("__")
+        m = read_match(ws, a, b)
+        src, tgt = read_analysis(ws, a), read_analysis(ws, b)
+        n = len(src["points"])
+        np.testing.assert_array_equal(m["source_points"], src["points"])
+        assert m["target_points"].shape == (n, 3) and m["weight"].shape == (n,)
+        assert m["nearest"].min() >= 0 and m["nearest"].max() < len(tgt["points"])
+        assert np.all((m["weight"] >= 0) & (m["weight"] <= 1))
+        assert float(m["max_residual"]) <= cfg.match.max_residual
+        # nearest is the nearest target sample (brute force)
+        d = np.linalg.norm(m["target_points"][:, None].astype(np.float64) - tgt["points"][None], axis=-1)
+        np.testing.assert_array_equal(d.argmin(1), m["nearest"])
+        assert (b, a) in {tuple(g.stem.split("__")) for g in files}  # both directions
+    assert set(i for f in files for i in f.stem.split("__")) == set(ids)
+
+
+def test_match_pair_without_overlap_is_skipped(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    ids = [r["id"] for r in cws.read_shapes()]
+    # a code far outside the trained ones: its level set is elsewhere or empty
+    np.save(cws.latent(ids[2]), np.full(_cfg().model.latent_size, 50.0, dtype=np.float32))
+    cws.match(ids[0], ids[2]).unlink(missing_ok=True)
+    cws.match(ids[0], ids[1]).unlink(missing_ok=True)
+    report = match_stage(cws, _cfg(), pairs=[(ids[0], ids[2]), (ids[0], ids[1])])
+    assert report["done"] == [f"{ids[0]}:{ids[1]}"]
+    message = report["failed"][f"{ids[0]}:{ids[2]}"]
+    assert str(cws.match(ids[0], ids[2])) in message and "\n" not in message
+    assert not cws.match(ids[0], ids[2]).exists() and cws.match(ids[0], ids[1]).exists()
+    assert report["max_residual"] is not None
+
+
+# -------------------------------------------------------------------- Stage IV
+def test_segment_outputs_and_export(ws, tmp_path):
+    summary = json.loads(ws.segmentation_summary.read_text())
+    records = ws.read_shapes()
+    K = summary["num_parts"]
+    assert 1 <= K <= _cfg().segment.max_parts and summary["ids"] == [r["id"] for r in records]
+    for rec in records:
+        labels = np.load(ws.segmentation_labels(rec["id"]))
+        assert labels.shape == (_cfg().analysis.num_points,) and labels.max() < K
+        assert sum(summary["label_counts"][rec["id"]].values()) == labels.size
+        per_face = np.load(ws.segmentation_input_labels(rec["id"]))
+        assert per_face.shape == (rec["num_faces"],)
+        ply = trimesh.load(ws.segmentation_ply(rec["id"]), process=False)
+        assert len(ply.faces) == rec["num_faces"]
+    out = tmp_path / "labels"
+    assert main(["export-labels", "--workspace", str(ws.root), "--out", str(out)]) == 0
+    for rec in records:
+        lines = (out / f"{rec['id']}.txt").read_text().split()
+        np.testing.assert_array_equal(np.array(lines, int), np.load(ws.segmentation_input_labels(rec["id"])))
+    # up to date: a second call skips
+    assert segment_stage(ws, _cfg())["skipped"] is True
+
+
+def test_segment_too_many_parts_writes_nothing(ws, capsys):
+    before = ws.segmentation_summary.read_bytes()
+    with pytest.raises(ConfigError, match="larger than possible"):
+        segment_stage(ws, _cfg(), num_parts=10_000)
+    assert main(["segment", "--workspace", str(ws.root), "--parts", "10000"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(ws.segmentation_dir) in err
+    assert ws.segmentation_summary.read_bytes() == before
+
+
+def test_segment_given_parts_and_no_tanal(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    cfg = apply_overrides(_cfg(), ["segment.tangent_cue=false"])
+    report = segment_stage(cws, cfg, num_parts=3, force=True)
+    assert report["skipped"] is False and report["num_parts"] <= 3
+    labels = [np.load(cws.segmentation_labels(i)) for i in report["ids"]]
+    assert max(int(l.max()) for l in labels) < 3
+    assert json.loads(cws.segmentation_summary.read_text())["settings"]["tangent_cue"] is False
+
+
+# ------------------------------------------------------------------ evaluation
+def test_true_matches_identity_and_exact_labels(ws, tmp_path):
+    records = ws.read_shapes()
+    rec = records[0]
+    shape = read_procedural(rec["files"]["folder"], rec["key"])
+    pts, _ = trimesh.sample.sample_surface(trimesh.Trimesh(shape.vertices, shape.faces), 200, seed=1)
+    norm = (pts - np.asarray(rec["center"])) * rec["scale"]
+    same = true_matches(shape, rec, shape, rec, norm)
+    np.testing.assert_allclose(same, norm, atol=1e-6)
+    # exported labels equal to the exact face labels score 1 with every protocol
+    cws = _copy(ws, tmp_path)
+    for r in records:
+        exact = read_procedural(r["files"]["folder"], r["key"]).face_labels
+        np.save(cws.segmentation_input_labels(r["id"]), np.asarray(exact, np.int64))
+    entry = evaluate_stage(cws, _cfg(), protocol="procedural-gt")
+    assert entry["coseg_vote"] == pytest.approx(1.0) and entry["coseg_daenet"] == pytest.approx(1.0)
+    assert entry["pairs"] == len(list(cws.matches_dir.glob("*.npz")))
+    assert 0 <= entry["mean_error"] < 1 and 0 <= entry["confident_shared"] <= 1
+    for name in ("coseg-vote", "coseg-daenet"):
+        assert evaluate_stage(cws, _cfg(), protocol=name)["mean"] == pytest.approx(1.0)
+    metrics = json.loads(cws.metrics_json.read_text())
+    assert {"procedural-gt", "coseg-vote", "coseg-daenet"} <= set(metrics)
+
+
+def test_coseg_protocol_counts_a_wrong_labelling(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    for r in cws.read_shapes():  # a single part everywhere
+        np.save(cws.segmentation_input_labels(r["id"]), np.zeros(r["num_faces"], np.int64))
+    entry = evaluate_stage(cws, _cfg(), protocol="coseg-vote")
+    assert entry["mean"] < 0.9
+    np.save(cws.segmentation_input_labels(cws.read_shapes()[0]["id"]), np.zeros(3, np.int64))
+    entry = evaluate_stage(cws, _cfg(), protocol="coseg-vote")
+    assert cws.read_shapes()[0]["id"] in entry["failed"]
