@@ -145,10 +145,54 @@ def cmd_tto(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from genanalysis.pipeline import run_pipeline, summarize_metrics
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from genanalysis.analysis.stage import analyze_stage
+    from genanalysis.workspace import parse_shard
 
     cfg = _resolve_config(args, args.workspace)
+    report = analyze_stage(args.workspace, cfg, shape_ids=_ids(args.shapes), shard=parse_shard(args.shard),
+                           force=args.force)
+    print(f"analysed {len(report['done'])} shapes, already done {len(report['skipped'])}, "
+          f"failed {len(report['failed'])}")
+    return 0 if not report["failed"] else 1
+
+
+def cmd_match(args: argparse.Namespace) -> int:
+    from genanalysis.matching.stage import match_stage, parse_pairs
+    from genanalysis.workspace import parse_shard
+
+    cfg = _resolve_config(args, args.workspace)
+    pairs = parse_pairs(args.pairs) if args.pairs else None
+    report = match_stage(args.workspace, cfg, pairs=pairs, shard=parse_shard(args.shard), force=args.force)
+    residual = "n/a" if report["max_residual"] is None else f"{report['max_residual']:.3g}"
+    print(f"matched {len(report['done'])} pairs (max |g| {residual}), already done {len(report['skipped'])}, "
+          f"failed {len(report['failed'])}")
+    return 0 if not report["failed"] else 1
+
+
+def cmd_segment(args: argparse.Namespace) -> int:
+    from genanalysis.segmentation.stage import segment_stage
+
+    cfg = _resolve_config(args, args.workspace)
+    report = segment_stage(args.workspace, cfg, num_parts=args.parts, force=args.force)
+    state = "already done" if report["skipped"] else "segmented"
+    print(f"{state}: {len(report['ids'])} shapes, {report['num_parts']} parts"
+          + (f", {len(report['failed'])} shapes not mapped to their input" if report["failed"] else ""))
+    return 0 if not report["failed"] else 1
+
+
+def cmd_export_labels(args: argparse.Namespace) -> int:
+    from genanalysis.segmentation.stage import export_labels
+
+    report = export_labels(args.workspace, args.out)
+    print(f"wrote {len(report['written'])} label files to {report['out']}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from genanalysis.pipeline import apply_overrides, run_pipeline, summarize_metrics
+
+    cfg = apply_overrides(_resolve_config(args, args.workspace), args.set)
     results = run_pipeline(args.data, args.workspace, cfg, force=args.force)
     print(summarize_metrics(args.workspace))
     return 1 if any(r.failed for r in results) else 0
@@ -246,10 +290,39 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_tto)
 
+    p = sub.add_parser("analyze", help="Stage II: variation fields and distance matrix D per shape")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--shapes", help="comma-separated ids (default: all with a code)")
+    _add_config_args(p)
+    _add_shard_args(p)
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("match", help="Stage III: dense correspondences with confidence between shapes")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--pairs", metavar="A:B,C:D",
+                   help="ordered pairs (default: each shape's match.neighbours nearest codes, both directions)")
+    _add_config_args(p)
+    _add_shard_args(p)
+    p.set_defaults(func=cmd_match)
+
+    p = sub.add_parser("segment", help="Stage IV: consistent part labels over the analysed collection")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--parts", type=int, metavar="K", help="number of parts (default: the config's, else automatic)")
+    p.add_argument("--force", action="store_true", help="redo even if the segmentation is up to date")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_segment)
+
+    p = sub.add_parser("export-labels", help="write <id>.txt, one part label per input point or face")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--out", metavar="DIR", help="folder (default: WS/segmentation/export)")
+    p.set_defaults(func=cmd_export_labels)
+
     p = sub.add_parser("run", help="all stages end to end, resuming whatever is already done")
     p.add_argument("--data", required=True, help="dataset folder or builtin:<family>[:<count>]")
     p.add_argument("--workspace", required=True)
     p.add_argument("--force", action="store_true", help="redo every stage")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a config value, e.g. segment.tangent_cue=false (repeatable)")
     _add_config_args(p)
     p.set_defaults(func=cmd_run)
 

@@ -2,17 +2,22 @@
 
 Each stage is the same function its own command calls; each one is resumable on
 its own (per-shape outputs that exist are skipped, training resumes from
-``last.pt``), so ``run`` after an interruption continues where it stopped.
+``last.pt``), so ``run`` after an interruption continues where it stopped. The
+chain: prepare → train → fit → tto → reconstruct → analyze → match → segment →
+export labels → evaluate (chamfer-l2; procedural-gt for procedural sources;
+coseg-vote / coseg-daenet for sources with part labels).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from genanalysis.config import Config
+from genanalysis.errors import ConfigError
 from genanalysis.workspace import Workspace, read_json
 
 
@@ -24,6 +29,35 @@ class StageResult:
     failed: tuple[str, ...] = ()
 
 
+def apply_overrides(cfg: Config, items: list[str] | None) -> Config:
+    """``["segment.tangent_cue=false", "analysis.num_points=500"]`` applied to ``cfg`` (validated).
+
+    Values are read as JSON (``false``, ``3``, ``0.5``, ``null``, ``"text"``), else taken as strings.
+    Raises ConfigError for a malformed item or an unknown key.
+    """
+    if not items:
+        return cfg
+    data = cfg.to_dict()
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise ConfigError(f"--set {item}: unknown section {part!r}")
+            node = node[part]
+        if parts[-1] not in node:
+            raise ConfigError(f"--set {item}: unknown key {key!r}")
+        node[parts[-1]] = value
+    return Config.from_dict(data, "--set").validate()
+
+
 def _training_done(ws: Workspace, cfg: Config) -> bool:
     if not ws.last_checkpoint.exists():
         return False
@@ -33,36 +67,89 @@ def _training_done(ws: Workspace, cfg: Config) -> bool:
     return int(state.get("step", 0)) >= cfg.train.steps
 
 
+def _has_test_shapes(ws: Workspace) -> bool:
+    return any(r.get("split") == "test" for r in ws.read_shapes())
+
+
+def _tto_done(ws: Workspace) -> bool:
+    return ws.tto_checkpoint.exists() and ws.tto_checkpoint.stat().st_mtime >= ws.last_checkpoint.stat().st_mtime
+
+
+def _is_procedural(ws: Workspace) -> bool:
+    records = ws.read_shapes()
+    return bool(records) and all(r.get("format") == "procedural" for r in records)
+
+
+def _has_labels(ws: Workspace) -> bool:
+    return any(r.get("labels") for r in ws.read_shapes())
+
+
+def _worked(report: dict[str, Any]) -> bool:
+    """Whether a stage report says something was (re)computed."""
+    keys = ("done", "fitted", "exported", "written")
+    if any(report.get(k) for k in keys) or report.get("sampled"):
+        return True
+    if "skipped" in report and isinstance(report["skipped"], bool):
+        return not report["skipped"]
+    return not any(k in report for k in keys + ("sampled", "skipped"))
+
+
 def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable[[str], None] = print,
                  force: bool = False) -> list[StageResult]:
-    """Run prepare → train → fit → reconstruct → evaluate on ``data`` into ``workspace``."""
+    """Run every stage on ``data`` into ``workspace`` (see the module docstring)."""
+    from genanalysis.aaap.tto import tto_stage
+    from genanalysis.analysis.stage import analyze_stage
     from genanalysis.evaluation.stage import evaluate_stage
+    from genanalysis.matching.stage import match_stage
     from genanalysis.model.fit import fit_stage
     from genanalysis.model.reconstruct import reconstruct_stage
     from genanalysis.model.train import train_stage
     from genanalysis.sdf.prepare import prepare_stage
+    from genanalysis.segmentation.stage import export_labels, segment_stage
 
     ws = Workspace(workspace)
     results: list[StageResult] = []
 
-    def stage(name: str, fn: Callable[[], dict | None], skip: bool = False) -> None:
+    def stage(name: str, fn: Callable[[], dict | None], skip: bool = False) -> dict:
         if skip:
             log(f"[{name}] already complete, skipped")
             results.append(StageResult(name, 0.0, True))
-            return
+            return {}
         log(f"[{name}] ...")
         t0 = time.perf_counter()
         report = fn() or {}
-        failed = tuple(str(f) for f in report.get("failed", ()) or ())
-        results.append(StageResult(name, time.perf_counter() - t0, False, failed))
-        log(f"[{name}] done in {results[-1].seconds:.1f} s" + (f", {len(failed)} failed" if failed else ""))
+        failed = report.get("failed", ()) or ()
+        failed = tuple(f"{k}: {v}" for k, v in failed.items()) if isinstance(failed, dict) else tuple(map(str, failed))
+        skipped = not _worked(report)
+        results.append(StageResult(name, time.perf_counter() - t0, skipped, failed))
+        state = "nothing to do" if skipped else f"done in {results[-1].seconds:.1f} s"
+        log(f"[{name}] {state}" + (f", {len(failed)} failed" if failed else ""))
+        return report
 
     stage("prepare", lambda: prepare_stage(data, ws.root, cfg, force=force))
     stage("train", lambda: train_stage(ws.root, cfg, resume=ws.last_checkpoint.exists() and not force),
           skip=not force and _training_done(ws, cfg))
     stage("fit", lambda: fit_stage(ws.root, cfg, force=force))
+    stage("tto", lambda: {"done": [tto_stage(ws.root, cfg)["checkpoint"]]},
+          skip=not cfg.tto.enabled or not _has_test_shapes(ws) or (not force and _tto_done(ws)))
     stage("reconstruct", lambda: reconstruct_stage(ws.root, cfg, force=force))
-    stage("evaluate", lambda: evaluate_stage(ws.root, cfg, protocol="chamfer-l2"))
+    stage("analyze", lambda: analyze_stage(ws.root, cfg, force=force))
+    match = stage("match", lambda: match_stage(ws.root, cfg, force=force))
+    if match.get("max_residual") is not None:
+        log(f"[match] max |g| over the new pairs: {match['max_residual']:.3g}")
+    seg = stage("segment", lambda: segment_stage(ws.root, cfg, force=force))
+    stage("export-labels", lambda: export_labels(ws.root),
+          skip=not force and bool(seg) and seg.get("skipped") is True and ws.exported_labels_dir.is_dir())
+    protocols = ["chamfer-l2"]
+    if _is_procedural(ws):
+        protocols.append("procedural-gt")
+    if _has_labels(ws):
+        protocols += ["coseg-vote", "coseg-daenet"]
+    upstream_changed = any(not r.skipped for r in results if r.name != "prepare") or force
+    metrics = read_json(ws.metrics_json) if ws.metrics_json.exists() else {}
+    for protocol in protocols:
+        stage(f"evaluate {protocol}", lambda p=protocol: {"done": [evaluate_stage(ws.root, cfg, protocol=p)]},
+              skip=not upstream_changed and protocol in metrics)
     return results
 
 
@@ -77,4 +164,11 @@ def summarize_metrics(workspace: str | Path) -> str:
         value = entry.get("mean", entry.get("value")) if isinstance(entry, dict) else entry
         if isinstance(value, float):
             lines.append(f"{name:<28} {value:.6g}")
+    gt = metrics.get("procedural-gt")
+    if isinstance(gt, dict):
+        for key, label in (("mean_error", "correspondence error"), ("confident_shared", "confident (shared parts)"),
+                           ("confident_absent", "confident (absent parts)"), ("coseg_vote", "co-seg mIoU (vote)"),
+                           ("coseg_daenet", "co-seg mIoU (daenet)")):
+            if isinstance(gt.get(key), float):
+                lines.append(f"{'procedural-gt ' + label:<28} {gt[key]:.6g}")
     return "\n".join(lines) if lines else "no scalar metrics yet"

@@ -179,6 +179,23 @@ class Workspace:
     def segmentation_summary(self) -> Path:
         return self.segmentation_dir / "summary.json"
 
+    def segmentation_overseg(self, shape_id: str) -> Path:
+        """Over-segment id per analysis sample, (n,) int."""
+        return self.segmentation_dir / "overseg" / f"{shape_id}.npy"
+
+    def segmentation_input_labels(self, shape_id: str) -> Path:
+        """Part label per input point (point clouds) or face (meshes), in input order, (P,) int."""
+        return self.segmentation_dir / "input" / f"{shape_id}.npy"
+
+    def segmentation_ply(self, shape_id: str) -> Path:
+        """The input shape (normalised frame) with its part labels, as PLY."""
+        return self.segmentation_dir / "ply" / f"{shape_id}.ply"
+
+    @property
+    def exported_labels_dir(self) -> Path:
+        """Default folder of ``export-labels``: ``<id>.txt``, one label per input point or face."""
+        return self.segmentation_dir / "export"
+
     @property
     def interpolations_dir(self) -> Path:
         return self.root / "interpolations"

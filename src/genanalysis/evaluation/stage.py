@@ -110,8 +110,29 @@ def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -
             "by_split": by_split, "points": NUM_POINTS, "frame": "normalised", "failed": failed}
 
 
+def _procedural_gt(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
+    from genanalysis.evaluation.procedural import procedural_gt_protocol
+
+    return procedural_gt_protocol(ws, cfg, gt)
+
+
+def _coseg_vote(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
+    from genanalysis.evaluation.coseg_stage import coseg_vote_protocol
+
+    return coseg_vote_protocol(ws, cfg, gt)
+
+
+def _coseg_daenet(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
+    from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol
+
+    return coseg_daenet_protocol(ws, cfg, gt)
+
+
 PROTOCOLS: dict[str, Callable[[Workspace, Config, Any], dict[str, Any]]] = {
     "chamfer-l2": chamfer_protocol,
+    "procedural-gt": _procedural_gt,
+    "coseg-vote": _coseg_vote,
+    "coseg-daenet": _coseg_daenet,
 }
 """Protocol name -> function(ws, cfg, gt) returning the entry stored under that name in metrics.json."""
 
