@@ -1,0 +1,72 @@
+"""`genanalysis run` end to end: a two-iteration smoke test on four procedural chairs (tiny preset)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from genanalysis.cli import main
+from genanalysis.config import preset
+from genanalysis.pipeline import apply_overrides, run_pipeline
+from genanalysis.workspace import Workspace
+
+
+def _cfg():
+    return apply_overrides(preset("tiny"), ["train.steps=2", "train.checkpoint_every=2", "data.test_count=1",
+                                            "tto.steps=1"])
+
+
+def test_run_end_to_end_then_resume(tmp_path, capsys):
+    root = tmp_path / "ws"
+    lines: list[str] = []
+    results = run_pipeline("builtin:chair:4", root, _cfg(), log=lines.append)
+    names = [r.name for r in results]
+    assert names[:10] == ["prepare", "train", "fit", "tto", "reconstruct", "analyze", "match", "segment",
+                          "export-labels", "evaluate chamfer-l2"]
+    assert {"evaluate procedural-gt", "evaluate coseg-vote", "evaluate coseg-daenet"} <= set(names)
+    assert not any(r.failed for r in results), [r.failed for r in results if r.failed]
+    ws = Workspace(root)
+    records = ws.read_shapes()
+    assert len(records) == 4 and sum(r["split"] == "test" for r in records) == 1
+    assert ws.tto_checkpoint.exists()
+    for rec in records:
+        i = rec["id"]
+        for path in (ws.samples(i), ws.latent(i), ws.reconstruction(i), ws.analysis(i), ws.segmentation_labels(i),
+                     ws.segmentation_input_labels(i), ws.segmentation_ply(i)):
+            assert path.exists(), path
+        labels = (ws.exported_labels_dir / f"{i}.txt").read_text().split()
+        assert len(labels) == rec["num_faces"]  # one label per input face
+        assert all(v.lstrip("-").isdigit() for v in labels)
+        assert any(ws.matches_dir.glob(f"{i}__*.npz"))
+    summary = json.loads(ws.segmentation_summary.read_text())
+    assert summary["ids"] == [r["id"] for r in records]
+    metrics = json.loads(ws.metrics_json.read_text())
+    for name in ("chamfer-l2", "procedural-gt", "coseg-vote", "coseg-daenet"):
+        assert metrics[name]["protocol"] == name
+    assert np.isfinite(metrics["procedural-gt"]["mean_error"])
+    assert 0 <= metrics["procedural-gt"]["coseg_vote"] <= 1
+
+    # a second run finds everything done
+    mtimes = {p: p.stat().st_mtime_ns for p in root.rglob("*") if p.is_file() and "logs" not in p.parts}
+    again = run_pipeline("builtin:chair:4", root, _cfg(), log=lines.append)
+    assert all(r.skipped for r in again), [r.name for r in again if not r.skipped]
+    changed = [p for p, t in mtimes.items() if p.exists() and p.stat().st_mtime_ns != t
+               and p.name not in ("config.json", "shapes.json")]
+    assert not changed, changed
+
+    # the CLI prints the headline numbers
+    assert main(["run", "--data", "builtin:chair:4", "--workspace", str(root), "--preset", "tiny",
+                 "--set", "train.steps=2", "--set", "data.test_count=1", "--set", "tto.steps=1",
+                 "--set", "train.checkpoint_every=2"]) == 0
+    out = capsys.readouterr().out
+    assert "procedural-gt correspondence error" in out and "co-seg mIoU" in out
+
+
+def test_run_bad_override(tmp_path, capsys):
+    code = main(["run", "--data", "builtin:chair:2", "--workspace", str(tmp_path / "ws"), "--preset", "tiny",
+                 "--set", "segment.bogus=1"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "unknown key 'segment.bogus'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "ws").exists()
