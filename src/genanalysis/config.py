@@ -355,6 +355,11 @@ def _cpu() -> Config:
         fit=FitConfig(steps=400, lr=5e-3, samples_per_step=4096),
         # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py)
         regularizer=RegularizerConfig(every=2),
+        # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays well inside 15 min
+        # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
+        analysis=AnalysisConfig(num_points=500, num_fields=16),
+        match=MatchConfig(num_steps=2, neighbours=2),
+        segment=SegmentConfig(num_oversegments=30, num_similar=4),
     )
 
 
