@@ -23,7 +23,9 @@ import time
 import tracemalloc
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("TQDM_DISABLE", "1")  # no progress bars from the training runs (set before tqdm loads)
+
+import numpy as np  # noqa: E402
 import torch
 
 from genanalysis.aaap.energy import aaap_matrices
@@ -185,7 +187,6 @@ def main() -> None:
     parser.add_argument("--skip-train", action="store_true")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
-    os.environ.setdefault("TQDM_DISABLE", "1")  # the training runs' progress bars
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, mu = {args.mu}, k = {args.k}")
     two_box_table(1500)

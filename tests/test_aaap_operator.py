@@ -59,6 +59,7 @@ def test_backends_agree_and_solver_is_reusable(blob_samples):
     np.testing.assert_allclose(op.solver.solve(op.grad_z @ v), op.M @ v, atol=1e-12)
     assert op.solver.L.shape == (450, 450) and op.solver.B.shape == (1350, 450)
     assert op.solver.neighborhoods.index.shape == (150, 9)
+    assert op.L is op.solver.L and op.B is op.solver.B and op.neighborhoods is op.solver.neighborhoods
 
 
 def test_adjoint_matches_finite_differences(blob_samples):

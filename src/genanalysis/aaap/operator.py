@@ -207,6 +207,20 @@ class DisplacementOperator(NamedTuple):
     grad_z: np.ndarray
     """(n, q) f_i = dg/dz at the samples."""
 
+    @property
+    def L(self) -> sp.csr_matrix:
+        """(3n, 3n) AAAP energy matrix at the samples."""
+        return self.solver.L
+
+    @property
+    def B(self) -> sp.csr_matrix:
+        """(9n, 3n) map from displacements to the optimal local coefficients y*."""
+        return self.solver.B
+
+    @property
+    def neighborhoods(self) -> Neighborhoods:
+        return self.solver.neighborhoods
+
 
 def aaap_operator(sdf: SDF, z: torch.Tensor, points, k: int = 10, mu_r: float = 1.0, mu_s: float = 1.0,
                   model: Model = "aaap", penalty: Penalty = "relative", max_angle: float = 60.0,
