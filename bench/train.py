@@ -14,6 +14,13 @@ it runs a reduced batch and also prints the extrapolated time of the full step.
 ``genanalysis prepare builtin:chair:17 --workspace WS --preset cpu --test-count 1``
 and trains, fits, reconstructs and evaluates it (regulariser off), then prints the
 Chamfer table next to two trivial baselines (a sphere; the mean training code).
+
+Measured 2026-12-14 on the shared 2-core CPU (load average 3-5 from other jobs), torch threads 1:
+  steps: tiny 0.007 s/step; cpu (4x128, q=32, 8x2048) 0.17 s/step, peak RSS 413 MiB;
+         paper (8x512, q=256) 19.5 s for 64x1024 points -> ~310 s for its 64x16384 step (not run)
+  reconstruct (cpu decoder): 64^3 1.84 s full / 0.67 s coarse-to-fine; 128^3 14.6 s / 2.9 s
+  chairs (16 train + 1 held-out, 2500 steps, 470 s train+fit+reconstruct+evaluate; prepare 129 s):
+         CD x1e3 train 2.87, held-out 10.1; mean code 29.8 / 38.4; fitted sphere 77.8 / 91.9
 """
 
 from __future__ import annotations
