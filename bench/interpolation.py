@@ -42,7 +42,7 @@ def _variant(base, out: Path, name: str, cfg, train_steps: int):
             os.symlink(base.samples_dir.resolve(), ws.samples_dir)
         shutil.copy(base.shapes_json, ws.shapes_json)
         train_stage(ws, cfg, max_steps=train_steps)
-    fit_stage(ws, cfg, shape_ids=[])  # exports the training codes to WS/latents
+    fit_stage(ws, cfg)  # exports the training codes to WS/latents (and fits any test shapes)
     return ws
 
 
@@ -62,6 +62,7 @@ def main() -> None:
     parser.add_argument("--source")
     parser.add_argument("--target")
     parser.add_argument("--frames", type=int, default=6)
+    parser.add_argument("--reg-weight", type=float, help="regularizer.weight of the regularised run (default: the config's)")
     parser.add_argument("--resolution", type=int, default=64)
     args = parser.parse_args()
     torch.set_num_threads(2)
@@ -73,6 +74,8 @@ def main() -> None:
     for name, enabled in (("reg", True), ("noreg", False)):
         cfg = load_config(args.config) if args.config else preset(args.preset)
         cfg.regularizer.enabled = enabled
+        if args.reg_weight is not None:
+            cfg.regularizer.weight = args.reg_weight
         cfg.reconstruct.resolution = args.resolution
         cfg.train.checkpoint_every = max(cfg.train.checkpoint_every, args.train_steps)
         ws = _variant(base, out, name, cfg, args.train_steps)
