@@ -137,7 +137,8 @@ def aaap_matrices(points: np.ndarray, nbhd: Neighborhoods, mu_r: float = 1.0, mu
     K = (Ks[:, :, None, :, None] * np.eye(3)[None, None, :, None, :]).reshape(n, 3 * m, 3 * m)
     Li = K - np.swapaxes(W, 1, 2) @ GinvW
     Li = 0.5 * (Li + np.swapaxes(Li, 1, 2))
-    dof = (3 * index[:, :, None] + np.arange(3)).reshape(n, 3 * m)  # (n, 3m)
+    # int32 indices: SciPy's COO -> CSR conversion (duplicate summation) is ~3x faster than with int64
+    dof = (3 * index[:, :, None] + np.arange(3)).reshape(n, 3 * m).astype(np.int32)  # (n, 3m)
     rows = np.broadcast_to(dof[:, :, None], Li.shape).ravel()
     cols = np.broadcast_to(dof[:, None, :], Li.shape).ravel()
     L = sp.coo_matrix((Li.ravel(), (rows, cols)), shape=(3 * n, 3 * n)).tocsr()
