@@ -23,7 +23,7 @@ from genanalysis.model.train import train_stage
 from genanalysis.pipeline import apply_overrides
 from genanalysis.procedural.folder import read_procedural
 from genanalysis.sdf.prepare import prepare_stage
-from genanalysis.segmentation.stage import export_labels, segment_stage
+from genanalysis.segmentation.stage import segment_stage
 from genanalysis.workspace import Workspace
 
 
@@ -61,15 +61,29 @@ def test_latent_neighbour_pairs_match_brute_force():
     rng = np.random.default_rng(0)
     codes = rng.normal(size=(7, 4))
     ids = [f"s{i}" for i in range(7)]
+    d = np.linalg.norm(codes[:, None] - codes[None], axis=-1)
     for k in (1, 2, 6, 10):
-        pairs = set(latent_neighbour_pairs(ids, codes, k))
-        d = np.linalg.norm(codes[:, None] - codes[None], axis=-1)
+        pairs = set(latent_neighbour_pairs(ids, codes, k, connect=False))
         expect = set()
         for a in range(7):
             for b in np.argsort(d[a])[1:min(k, 6) + 1]:
                 expect |= {(ids[a], ids[b]), (ids[b], ids[a])}
         assert pairs == expect
+        assert expect <= set(latent_neighbour_pairs(ids, codes, k))
     assert latent_neighbour_pairs(["a"], codes[:1], 3) == []
+
+
+def test_latent_pairs_connect_two_far_clusters():
+    # two tight clusters far apart: nearest neighbours stay inside each, the spanning tree adds one bridge
+    codes = np.array([[0.0, 0], [0.1, 0], [0.0, 0.1], [10.0, 0], [10.1, 0], [10.0, 0.1]])
+    ids = list("abcdef")
+    plain = set(latent_neighbour_pairs(ids, codes, 2, connect=False))
+    assert not any((a in "abc") != (b in "abc") for a, b in plain)
+    joined = set(latent_neighbour_pairs(ids, codes, 2))
+    bridges = {(a, b) for a, b in joined - plain}
+    assert len(bridges) == 2 and all((a in "abc") != (b in "abc") for a, b in bridges)
+    # the bridge is the closest cross pair: (b, d) at distance 9.9
+    assert bridges == {("b", "d"), ("d", "b")}
 
 
 def test_parse_pairs_and_bad_items():
@@ -265,3 +279,29 @@ def test_coseg_protocol_counts_a_wrong_labelling(ws, tmp_path):
     np.save(cws.segmentation_input_labels(cws.read_shapes()[0]["id"]), np.zeros(3, np.int64))
     entry = evaluate_stage(cws, _cfg(), protocol="coseg-vote")
     assert cws.read_shapes()[0]["id"] in entry["failed"]
+
+
+def test_coseg_protocol_on_meshcnn_edge_labels(data_root, tmp_path):
+    """COSEG MeshCNN labels edges; the reader's per-face labels are the ground truth of the exported faces."""
+    from genanalysis.io import load, scan
+
+    ds = scan(data_root / "coseg" / "meshcnn" / "coseg_vases")
+    entries = ds.entries[:3]
+    ws = Workspace(tmp_path / "ws")
+    records = [{"id": e.id, "source": e.path, "source_path": e.path, "format": e.format, "category": e.category,
+                "official_split": e.split, "files": e.files, "key": e.key, "center": [0.0, 0.0, 0.0], "scale": 1.0}
+               for e in entries]
+    ws.write_shapes(records)
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(20)
+    for e in entries:
+        true = np.asarray(load(e).labels, np.int64)
+        ws.segmentation_input_labels(e.id).parent.mkdir(parents=True, exist_ok=True)
+        np.save(ws.segmentation_input_labels(e.id), perm[true])  # consistently renamed labels
+    entry = evaluate_stage(ws, preset("tiny"), protocol="coseg-daenet")
+    assert entry["mean"] == pytest.approx(1.0) and entry["elements"] == "face"
+    assert entry["per_category"]["coseg_vases"]["shapes"] == 3
+    # every face one label: the mIoU drops
+    for e in entries:
+        np.save(ws.segmentation_input_labels(e.id), np.zeros(len(load(e).faces), np.int64))
+    assert evaluate_stage(ws, preset("tiny"), protocol="coseg-vote")["mean"] < 0.9

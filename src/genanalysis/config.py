@@ -180,8 +180,10 @@ class AnalysisConfig:
     num_points: int = 2000
     k: int = 10
     num_fields: int = 20
-    generalized: bool = False
-    """Solve H v = lambda M^T M v instead of H v = lambda v."""
+    generalized: bool = True
+    """Solve H v = lambda M^T M v instead of H v = lambda v (bench/stages.py generalized: on
+    12 procedural chairs the D across/within-part ratio is 2.07 vs 1.96 and the auto-K
+    co-seg mIoU 0.53 vs 0.43)."""
     fit_penalty: float = 1e-3
     """Penalty on the symmetric traceless part of the local affine fits (0: plain least squares)."""
 

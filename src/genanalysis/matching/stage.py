@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.sparse.csgraph
 import torch
 from scipy.spatial import cKDTree
 from tqdm import tqdm
@@ -28,13 +29,19 @@ from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
 from genanalysis.workspace import Workspace, atomic_save_npz, shard_items
 
 
-def latent_neighbour_pairs(ids: list[str], codes: np.ndarray, neighbours: int) -> list[tuple[str, str]]:
+def latent_neighbour_pairs(ids: list[str], codes: np.ndarray, neighbours: int,
+                           connect: bool = True) -> list[tuple[str, str]]:
     """Ordered pairs: each shape with its ``neighbours`` nearest shapes in latent space, both directions.
+
+    With ``connect``, the edges of a minimum spanning tree of the latent distances are
+    added, so the pair graph is connected: Stage IV's affinity then links every shape
+    to the others (a collection split into cliques of near codes would otherwise be
+    co-segmented per clique, the spectral embedding separating the cliques first).
 
     Parameters
     ----------
     ids : S shape ids; codes : (S, q) float array, row s the code of ids[s];
-    neighbours : nearest shapes per shape (clipped to S - 1).
+    neighbours : nearest shapes per shape (clipped to S - 1); connect : add the MST edges.
 
     Returns
     -------
@@ -44,15 +51,20 @@ def latent_neighbour_pairs(ids: list[str], codes: np.ndarray, neighbours: int) -
     if codes.ndim != 2 or len(codes) != len(ids):
         raise InputError(f"codes must have shape ({len(ids)}, q), got {codes.shape}")
     k = min(int(neighbours), len(ids) - 1)
-    if k < 1:
+    if len(ids) < 2 or (k < 1 and not connect):
         return []
-    _, idx = cKDTree(codes).query(codes, k + 1)
+    edges = set()
+    if k >= 1:
+        _, idx = cKDTree(codes).query(codes, k + 1)
+        edges |= {(a, int(b)) for a, row in enumerate(np.atleast_2d(idx)) for b in row if int(b) != a}
+    if connect:
+        dist = np.linalg.norm(codes[:, None] - codes[None], axis=-1)
+        tree = scipy.sparse.csgraph.minimum_spanning_tree(dist + 1e-300 * (dist == 0)).tocoo()
+        edges |= set(zip(tree.row.tolist(), tree.col.tolist()))
     pairs = set()
-    for a, row in enumerate(np.atleast_2d(idx)):
-        for b in row:
-            if int(b) != a:
-                pairs.add((ids[a], ids[int(b)]))
-                pairs.add((ids[int(b)], ids[a]))
+    for a, b in edges:
+        pairs.add((ids[a], ids[b]))
+        pairs.add((ids[b], ids[a]))
     return sorted(pairs)
 
 
