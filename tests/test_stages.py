@@ -157,6 +157,9 @@ def test_analyze_skips_empty_and_disconnected_reconstructions(ws, tmp_path):
     # failed shapes keep their previous outputs untouched
     for i in ids[1:]:
         assert cws.analysis(i).read_bytes() == before[i]
+    # allowing two components analyses it
+    cfg2 = apply_overrides(_cfg(), ["analysis.max_components=2"])
+    assert analyze_stage(cws, cfg2, shape_ids=[ids[2]], force=True)["done"] == [ids[2]]
 
 
 def test_analyze_cli_bad_workspace(tmp_path, capsys):
@@ -186,6 +189,10 @@ def test_match_outputs(ws):
         np.testing.assert_array_equal(d.argmin(1), m["nearest"])
         assert (b, a) in {tuple(g.stem.split("__")) for g in files}  # both directions
     assert set(i for f in files for i in f.stem.split("__")) == set(ids)
+    again = match_stage(ws, cfg)
+    assert again["done"] == [] and len(again["skipped"]) == len(files)
+    assert again["max_residual"] == pytest.approx(max(float(read_match(ws, *f.stem.split("__"))["max_residual"])
+                                                      for f in files))
 
 
 def test_match_pair_without_overlap_is_skipped(ws, tmp_path):

@@ -136,7 +136,7 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
     stage("analyze", lambda: analyze_stage(ws.root, cfg, force=force))
     match = stage("match", lambda: match_stage(ws.root, cfg, force=force))
     if match.get("max_residual") is not None:
-        log(f"[match] max |g| over the new pairs: {match['max_residual']:.3g}")
+        log(f"[match] max |g| over all pairs: {match['max_residual']:.3g}")
     seg = stage("segment", lambda: segment_stage(ws.root, cfg, force=force))
     stage("export-labels", lambda: export_labels(ws.root),
           skip=not force and bool(seg) and seg.get("skipped") is True and ws.exported_labels_dir.is_dir())

@@ -45,8 +45,9 @@ def shape_seed(shape_id: str, seed: int = 0) -> int:
     return (zlib.crc32(shape_id.encode()) ^ (seed * 0x9E3779B1)) & 0x7FFFFFFF
 
 
-def read_reconstruction(path: Path) -> trimesh.Trimesh:
-    """The reconstruction mesh; InputError naming the file when it is empty or has several components."""
+def read_reconstruction(path: Path, max_components: int = 1) -> trimesh.Trimesh:
+    """The reconstruction mesh; InputError naming the file when it is empty or has more than
+    ``max_components`` connected components."""
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except (OSError, ValueError, KeyError, IndexError) as err:
@@ -54,9 +55,14 @@ def read_reconstruction(path: Path) -> trimesh.Trimesh:
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or mesh.area <= 0:
         raise InputError("empty reconstruction (no triangles): the level set g(., z) = 0 is empty", path)
     count = len(trimesh.graph.connected_components(mesh.face_adjacency, nodes=np.arange(len(mesh.faces))))
-    if count > 1:
-        raise InputError(f"the level set has {count} connected components (expected one shape)", path)
+    if count > max_components:
+        raise InputError(_components_message(count, max_components), path)
     return mesh
+
+
+def _components_message(count: int, allowed: int) -> str:
+    return (f"the level set has {count} connected components (expected at most {allowed}; "
+            f"raise analysis.max_components to analyse it)")
 
 
 def surface_samples(sdf, z: torch.Tensor, mesh: trimesh.Trimesh | None, n: int, *, seed: int = 0,
@@ -166,11 +172,11 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
         try:
             z = torch.from_numpy(read_latent(ws, shape_id)).to(device)
             recon = ws.reconstruction(shape_id)
-            mesh = read_reconstruction(recon) if recon.exists() else None
+            mesh = read_reconstruction(recon, ac.max_components) if recon.exists() else None
             points = surface_samples(model.decoder, z, mesh, ac.num_points, seed=shape_seed(shape_id),
                                      resolution=cfg.reconstruct.resolution)
             if mesh is None:
-                _check_connected(points, ac.k, ws.analysis(shape_id))
+                _check_connected(points, ac.k, ac.max_components, ws.analysis(shape_id))
             arrays = analyze_shape(model.decoder, z, points, cfg)
         except GenAnalysisError as err:
             message = f"{ws.analysis(shape_id)}: {err.problem}" if err.path is None else str(err)
@@ -182,9 +188,9 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     return report
 
 
-def _check_connected(points: np.ndarray, k: int, path: Path) -> None:
+def _check_connected(points: np.ndarray, k: int, allowed: int, path: Path) -> None:
     from genanalysis.segmentation.graph import knn_graph
 
     count, _ = scipy.sparse.csgraph.connected_components(knn_graph(points, k), directed=False)
-    if count > 1:
-        raise InputError(f"the level set has {count} connected components (expected one shape)", path)
+    if count > allowed:
+        raise InputError(_components_message(count, allowed), path)

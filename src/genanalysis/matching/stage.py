@@ -123,6 +123,14 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
             "max_residual": np.float64(result.max_residual)}
 
 
+def _stored_residual(path: Path) -> float | None:
+    try:
+        with np.load(path) as data:
+            return float(data["max_residual"]) if "max_residual" in data.files else None
+    except (OSError, ValueError):
+        return None
+
+
 def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]:
     path = ws.require(ws.match(source, target), f"match {source} -> {target}", "genanalysis match")
     try:
@@ -139,7 +147,8 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     Returns
     -------
     dict with ``done``, ``skipped`` (pairs as "src:tgt"), ``failed`` ("src:tgt" -> message),
-    ``pairs`` (all pairs considered) and ``max_residual`` (largest max |g| of the pairs done here).
+    ``pairs`` (all pairs considered) and ``max_residual`` (largest max |g| over every pair with a
+    match file, computed now or before; None when there is none).
     """
     from genanalysis.analysis.stage import load_stage_model, read_analysis
     from genanalysis.model.device import resolve_device
@@ -163,12 +172,14 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
                               "max_residual": None}
     pending = [p for p in todo if force or not ws.match(*p).exists()]
     report["skipped"] = [f"{a}:{b}" for a, b in todo if (a, b) not in pending]
+    residuals = [_stored_residual(ws.match(a, b)) for a, b in todo if (a, b) not in pending]
+    residuals = [r for r in residuals if r is not None]
+    report["max_residual"] = max(residuals) if residuals else None
     if not pending:
         return report
     device = resolve_device(cfg.device)
     model = load_stage_model(ws, cfg, device)
     cache: dict[str, dict] = {}
-    residuals = []
     for a, b in tqdm(pending, desc="match"):
         name, path = f"{a}:{b}", ws.match(a, b)
         try:
