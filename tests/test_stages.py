@@ -251,6 +251,18 @@ def test_segment_given_parts_and_no_tanal(ws, tmp_path):
     labels = [np.load(cws.segmentation_labels(i)) for i in report["ids"]]
     assert max(int(l.max()) for l in labels) < 3
     assert json.loads(cws.segmentation_summary.read_text())["settings"]["tangent_cue"] is False
+    # the angle cue made new over-segments; back to D without --force redoes them again
+    angle_segs = {i: np.load(cws.segmentation_overseg(i)) for i in report["ids"]}
+    back = segment_stage(cws, _cfg(), num_parts=3)
+    assert back["skipped"] is False
+    d_segs = {i: np.load(ws.segmentation_overseg(i)) for i in report["ids"]}
+    for i in report["ids"]:
+        np.testing.assert_array_equal(np.load(cws.segmentation_overseg(i)), d_segs[i])
+    assert any(not np.array_equal(angle_segs[i], d_segs[i]) for i in report["ids"])
+    # a newer analysis makes the segmentation stale
+    assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is True
+    analyze_stage(cws, _cfg(), shape_ids=[report["ids"][0]], force=True)
+    assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is False
 
 
 # ------------------------------------------------------------------ evaluation

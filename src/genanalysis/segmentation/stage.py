@@ -104,11 +104,14 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     if not ids:
         raise WorkspaceError("no analysed shapes to segment (run `genanalysis analyze` first)", ws.analysis_dir)
     settings = _settings(cfg, num_parts)
-    if not force and ws.segmentation_summary.exists():
-        summary = read_json(ws.segmentation_summary)
-        if summary.get("ids") == ids and summary.get("settings") == settings \
-                and all(ws.segmentation_labels(i).exists() for i in ids):
-            return {"num_parts": summary["num_parts"], "ids": ids, "skipped": True, "failed": summary.get("failed", {})}
+    match_names = sorted(f"{a}__{b}" for a in ids for b in ids if a != b and ws.match(a, b).exists())
+    previous = read_json(ws.segmentation_summary) if ws.segmentation_summary.exists() else {}
+    if not force and previous and _up_to_date(ws, previous, ids, settings, match_names):
+        return {"num_parts": previous["num_parts"], "ids": ids, "skipped": True,
+                "failed": previous.get("failed", {})}
+    # over-segments depend on the distance cue, m and k only: reuse them when those are unchanged
+    same_cue = bool(previous) and all(previous.get("settings", {}).get(key) == settings[key]
+                                      for key in ("num_oversegments", "tangent_cue", "k"))
 
     analyses = [read_analysis(ws, i) for i in ids]
     counts = [len(a["points"]) for a in analyses]
@@ -127,7 +130,8 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         D = shape_distance(a, sc.tangent_cue)
         seg_path = ws.segmentation_overseg(shape_id)
         seg = None
-        if seg_path.exists() and not force:
+        if same_cue and not force and seg_path.exists() \
+                and seg_path.stat().st_mtime_ns >= ws.analysis(shape_id).stat().st_mtime_ns:
             seg = np.load(seg_path)
             if seg.shape != (len(a["points"]),) or seg.max() + 1 != min(m, len(a["points"])):
                 seg = None
@@ -162,11 +166,22 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
             failed[shape_id] = str(err)
             tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
     summary = {"num_parts": int(result.num_parts), "ids": ids, "label_counts": per_shape,
-               "matches_used": len(correspondences), "settings": settings, "failed": failed,
+               "matches_used": len(correspondences), "matches": match_names, "settings": settings, "failed": failed,
                "fps_radii": np.asarray(result.fps_radii, np.float64).tolist()}
     atomic_write_json(ws.segmentation_summary, summary)
     return {"num_parts": int(result.num_parts), "ids": ids, "skipped": False, "failed": failed,
             "done": ids}
+
+
+def _up_to_date(ws: Workspace, summary: dict, ids: list[str], settings: dict, match_names: list[str]) -> bool:
+    """Whether summary.json was made from the same shapes, settings and matches, after all of them."""
+    if summary.get("ids") != ids or summary.get("settings") != settings or summary.get("matches") != match_names:
+        return False
+    if not all(ws.segmentation_labels(i).exists() for i in ids):
+        return False
+    made = ws.segmentation_summary.stat().st_mtime_ns
+    inputs = [ws.analysis(i) for i in ids] + [ws.matches_dir / f"{m}.npz" for m in match_names]
+    return all(p.stat().st_mtime_ns <= made for p in inputs)
 
 
 def _write_input_labels(ws: Workspace, record: dict[str, Any], sample_points: np.ndarray,
