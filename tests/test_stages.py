@@ -263,6 +263,11 @@ def test_segment_given_parts_and_no_tanal(ws, tmp_path):
     assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is True
     analyze_stage(cws, _cfg(), shape_ids=[report["ids"][0]], force=True)
     assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is False
+    # ... and its matches: they are redone, the others kept
+    first = report["ids"][0]
+    redo = match_stage(cws, _cfg())
+    assert redo["done"] and all(first in p.split(":") for p in redo["done"])
+    assert all(first not in p.split(":") for p in redo["skipped"])
 
 
 # ------------------------------------------------------------------ evaluation

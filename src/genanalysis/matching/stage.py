@@ -123,6 +123,15 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
             "max_residual": np.float64(result.max_residual)}
 
 
+def _stale(ws: Workspace, source: str, target: str) -> bool:
+    """No match file yet, or one older than either shape's analysis (its samples changed)."""
+    path = ws.match(source, target)
+    if not path.exists():
+        return True
+    made = path.stat().st_mtime_ns
+    return any(ws.analysis(i).exists() and ws.analysis(i).stat().st_mtime_ns > made for i in (source, target))
+
+
 def _stored_residual(path: Path) -> float | None:
     try:
         with np.load(path) as data:
@@ -143,6 +152,8 @@ def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,
                 shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
     """Write WS/matches/<src>__<tgt>.npz for ``pairs`` (default: latent-space neighbours of analysed shapes).
+
+    A pair is redone when its file is missing or older than either shape's analysis, or with ``force``.
 
     Returns
     -------
@@ -170,7 +181,7 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     todo = shard_items(list(pairs), shard)
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}, "pairs": [f"{a}:{b}" for a, b in pairs],
                               "max_residual": None}
-    pending = [p for p in todo if force or not ws.match(*p).exists()]
+    pending = [p for p in todo if force or _stale(ws, *p)]
     report["skipped"] = [f"{a}:{b}" for a, b in todo if (a, b) not in pending]
     residuals = [_stored_residual(ws.match(a, b)) for a, b in todo if (a, b) not in pending]
     residuals = [r for r in residuals if r is not None]
