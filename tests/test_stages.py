@@ -135,6 +135,16 @@ def test_analysis_outputs(ws):
     assert again["done"] == [] and sorted(again["skipped"]) == sorted(ids)
 
 
+
+def test_analysis_is_redone_after_a_new_reconstruction(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    ids = [r["id"] for r in cws.read_shapes()]
+    path = cws.reconstruction(ids[0])
+    path.write_bytes(path.read_bytes())  # newer than the analysis
+    report = analyze_stage(cws, _cfg())
+    assert report["done"] == [ids[0]] and sorted(report["skipped"]) == sorted(ids[1:])
+
+
 def _two_component_mesh():
     a = trimesh.creation.box((0.3, 0.3, 0.3))
     b = trimesh.creation.box((0.3, 0.3, 0.3))

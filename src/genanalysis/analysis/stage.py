@@ -140,7 +140,8 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
                   shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
     """Write WS/analysis/<id>.npz for every shape with a code (default) or ``shape_ids``.
 
-    Existing outputs are skipped unless ``force``. A shape that fails (no code, empty
+    Existing outputs are skipped unless ``force`` or older than the shape's code, reconstruction
+    or the checkpoint used. A shape that fails (no code, empty
     reconstruction, several components, degenerate operator) is reported and skipped.
 
     Returns
@@ -161,7 +162,7 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
         raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
     todo = shard_items(list(shape_ids), shard)
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
-    pending = [i for i in todo if force or not ws.analysis(i).exists()]
+    pending = [i for i in todo if force or _stale(ws, i)]
     report["skipped"] = [i for i in todo if i not in pending]
     if not pending:
         return report
@@ -186,6 +187,17 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
         atomic_save_npz(ws.analysis(shape_id), **arrays)
         report["done"].append(shape_id)
     return report
+
+
+def _stale(ws: Workspace, shape_id: str) -> bool:
+    """No analysis yet, or one older than the shape's code, reconstruction or the stage's checkpoint."""
+    path = ws.analysis(shape_id)
+    if not path.exists():
+        return True
+    made = path.stat().st_mtime_ns
+    model = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
+    inputs = (ws.latent(shape_id), ws.reconstruction(shape_id), model)
+    return any(p.exists() and p.stat().st_mtime_ns > made for p in inputs)
 
 
 def _check_connected(points: np.ndarray, k: int, allowed: int, path: Path) -> None:
