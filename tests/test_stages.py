@@ -145,6 +145,17 @@ def test_analysis_is_redone_after_a_new_reconstruction(ws, tmp_path):
     assert report["done"] == [ids[0]] and sorted(report["skipped"]) == sorted(ids[1:])
 
 
+def test_stage_model_folds_weight_norm_exactly(ws):
+    from genanalysis.model.checkpoint import load_trained
+
+    folded = load_stage_model(ws, _cfg()).decoder
+    plain = load_trained(ws, _cfg()).decoder
+    assert not any(hasattr(m, "parametrizations") for m in folded.modules())
+    x = torch.rand(64, 3) - 0.5
+    z = torch.from_numpy(np.load(ws.latent(ws.read_shapes()[0]["id"])))
+    torch.testing.assert_close(folded(x, z), plain(x, z), rtol=1e-6, atol=1e-7)
+
+
 def _two_component_mesh():
     a = trimesh.creation.box((0.3, 0.3, 0.3))
     b = trimesh.creation.box((0.3, 0.3, 0.3))

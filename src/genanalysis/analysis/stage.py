@@ -33,11 +33,24 @@ from genanalysis.workspace import Workspace, atomic_save_npz, shard_items
 
 
 def load_stage_model(ws: Workspace, cfg: Config, device: torch.device | str = "cpu"):
-    """The decoder later stages use: ``WS/checkpoints/tto.pt`` when it exists, else ``last.pt``."""
+    """The decoder later stages use: ``WS/checkpoints/tto.pt`` when it exists, else ``last.pt``.
+
+    Weight-norm parametrisations are folded into plain weights (same function, no
+    per-call recomputation of the normalised weights: the frozen decoder is evaluated
+    thousands of times in Stages II-III).
+    """
+    from torch.nn.utils import parametrize
+
     from genanalysis.model.checkpoint import load_trained
 
     path = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
-    return load_trained(ws, cfg, device, path=path)
+    model = load_trained(ws, cfg, device, path=path)
+    for module in list(model.decoder.modules()):
+        if parametrize.is_parametrized(module):
+            for name in list(module.parametrizations.keys()):
+                parametrize.remove_parametrizations(module, name, leave_parametrized=True)
+    model.decoder.requires_grad_(False)
+    return model
 
 
 def shape_seed(shape_id: str, seed: int = 0) -> int:
