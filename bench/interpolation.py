@@ -63,6 +63,7 @@ def main() -> None:
     parser.add_argument("--target")
     parser.add_argument("--frames", type=int, default=6)
     parser.add_argument("--reg-weight", type=float, help="regularizer.weight of the regularised run (default: the config's)")
+    parser.add_argument("--reg-normalize", choices=["none", "displacement"], help="regularizer.normalize of that run")
     parser.add_argument("--resolution", type=int, default=64)
     args = parser.parse_args()
     torch.set_num_threads(2)
@@ -76,6 +77,8 @@ def main() -> None:
         cfg.regularizer.enabled = enabled
         if args.reg_weight is not None:
             cfg.regularizer.weight = args.reg_weight
+        if args.reg_normalize is not None:
+            cfg.regularizer.normalize = args.reg_normalize
         cfg.reconstruct.resolution = args.resolution
         cfg.train.checkpoint_every = max(cfg.train.checkpoint_every, args.train_steps)
         ws = _variant(base, out, name, cfg, args.train_steps)

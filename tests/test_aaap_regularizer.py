@@ -95,6 +95,24 @@ def test_robust_residual_matches_loop(alpha):
         np.testing.assert_allclose(float(robust_residual(p, zero_pen, torch.as_tensor(d), 2.0)), e, rtol=1e-6)
 
 
+def test_normalized_residual_is_scale_free():
+    p = _sphere_points(30).numpy()
+    mats = aaap_matrices(p, knn_neighborhoods(p, p, k=6), 0.1, 0.1)
+    d = torch.as_tensor(np.random.default_rng(1).normal(size=(30, 3, 2)))
+    plain = robust_residual(p, mats, d)
+    torch.testing.assert_close(robust_residual(p, mats, 5 * d), 5 * plain)
+    ratio = robust_residual(p, mats, d, normalize="displacement")
+    torch.testing.assert_close(robust_residual(p, mats, 5 * d, normalize="displacement"), ratio)
+    # each field's ratio is its residual sum over its relative-motion sum
+    one = robust_residual(p, mats, d[:, :, :1])
+    rel = sum(np.linalg.norm(d[i, :, 0] - d[j, :, 0]) for i in range(30)
+              for j, ok in zip(mats.neighborhoods.index[i, 1:], mats.neighborhoods.mask[i, 1:]) if ok)
+    torch.testing.assert_close(robust_residual(p, mats, d[:, :, :1], normalize="displacement"), one / rel)
+    assert 0 < float(ratio) < 1
+    with pytest.raises(InputError, match="normalize"):
+        robust_residual(p, mats, d, normalize="max")
+
+
 def test_regularizer_gradcheck_through_network():
     p = _sphere_points(20, seed=4)
     z = torch.tensor([0.2, -0.3], dtype=torch.float64)
@@ -103,7 +121,8 @@ def test_regularizer_gradcheck_through_network():
     theta.requires_grad_(True)
 
     def r(th):
-        return regularizer_value(lambda x, zz: _tiny_mlp(th, x, zz), z, p, v, k=8, mu_r=0.1, mu_s=0.1)
+        return torch.stack([regularizer_value(lambda x, zz: _tiny_mlp(th, x, zz), z, p, v, k=8, mu_r=0.1, mu_s=0.1,
+                                              normalize=norm) for norm in ("none", "displacement")])
 
     assert torch.autograd.gradcheck(r, (theta,), eps=1e-6, atol=1e-6, rtol=1e-4)
 

@@ -100,6 +100,9 @@ class RegularizerConfig:
     """Longest Newton step (normalised units)."""
     projection_tol: float = 0.01
     """Projected seeds with |g| above this are discarded."""
+    normalize: Literal["none", "displacement"] = "none"
+    """"none": the paper's sum; "displacement": divide each direction's sum by
+    sum_ij |d_i - d_j|^alpha (scale-free; does not reward codes that change nothing)."""
 
 
 @dataclass

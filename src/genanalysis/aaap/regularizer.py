@@ -10,7 +10,7 @@ reuses the forward's sparse factorisation.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 import torch
@@ -21,6 +21,8 @@ from genanalysis.aaap.operator import AAAPSolver
 from genanalysis.aaap.surface import SDF, farthest_point_sampling, newton_project, sdf_gradients
 from genanalysis.config import Config, RegularizerConfig
 from genanalysis.errors import InputError
+
+Normalize = Literal["none", "displacement"]
 
 
 class ConstrainedSolve(torch.autograd.Function):
@@ -58,13 +60,16 @@ def _sparse_torch(mat, like: torch.Tensor) -> torch.Tensor:
 
 
 def robust_residual(points: np.ndarray, matrices: AAAPMatrices, d: torch.Tensor, alpha: float = 1.0,
-                    eps: float = 1e-12) -> torch.Tensor:
+                    eps: float = 1e-12, normalize: Normalize = "none") -> torch.Tensor:
     """sum_i sum_{j in N_i} (|A_i (p_i - p_j) - (d_i - d_j)|^2 + eps^2)^(alpha/2), mean over the r fields.
 
     Parameters
     ----------
     points : (n, 3) samples; matrices : their energy matrices (B gives y* = B d).
     d : (n, 3, r) tensor of displacement fields.
+    normalize : "none" (the paper's sum) or "displacement": each field's sum is divided
+        by sum_ij |d_i - d_j|^alpha, the non-affine fraction of the relative motion,
+        which is invariant to the scale of d (no pull towards codes that change nothing).
 
     Returns
     -------
@@ -82,7 +87,13 @@ def robust_residual(points: np.ndarray, matrices: AAAPMatrices, d: torch.Tensor,
     dd = d.permute(0, 2, 1)  # (n, r, 3)
     res = torch.einsum("nrcd,nkd->nkrc", A, edges) - (dd[:, None] - dd[index])  # (n, k, r, 3)
     sq = (res ** 2).sum(-1)[valid]  # (valid, r)
-    return ((sq + eps ** 2) ** (alpha / 2)).sum() / r
+    terms = ((sq + eps ** 2) ** (alpha / 2)).sum(0)  # (r,)
+    if normalize == "displacement":
+        rel = ((dd[:, None] - dd[index]) ** 2).sum(-1)[valid]
+        terms = terms / ((rel + eps ** 2) ** (alpha / 2)).sum(0)
+    elif normalize != "none":
+        raise InputError(f"normalize must be 'none' or 'displacement', got {normalize!r}", "normalize")
+    return terms.sum() / r
 
 
 def unit_ball(count: int, q: int, generator: torch.Generator | None = None,
@@ -95,7 +106,8 @@ def unit_ball(count: int, q: int, generator: torch.Generator | None = None,
 
 def regularizer_value(sdf: SDF, z: torch.Tensor, points: torch.Tensor, directions: torch.Tensor, k: int = 10,
                       mu_r: float = 0.01, mu_s: float = 0.01, model: Model = "aaap",
-                      penalty: Penalty = "relative", alpha: float = 1.0, max_angle: float = 60.0) -> torch.Tensor:
+                      penalty: Penalty = "relative", alpha: float = 1.0, max_angle: float = 60.0,
+                      normalize: Normalize = "none") -> torch.Tensor:
     """r(theta, z) estimated with the given directions, differentiable w.r.t. the parameters of ``sdf``.
 
     Parameters
@@ -121,7 +133,7 @@ def regularizer_value(sdf: SDF, z: torch.Tensor, points: torch.Tensor, direction
     matrices = aaap_matrices(p, nbhd, mu_r, mu_s, model, penalty)
     c = grads.grad_z @ directions.to(grads.grad_z).T  # (n, r)
     d = constrained_displacements(grads.grad_x, c, p, matrices)
-    return robust_residual(p, matrices, d, alpha)
+    return robust_residual(p, matrices, d, alpha, normalize=normalize)
 
 
 def _sample_latent(latents: torch.Tensor, source: str, generator: torch.Generator) -> torch.Tensor:
@@ -158,7 +170,8 @@ def regularizer_from_seeds(sdf: SDF, z: torch.Tensor, seeds: torch.Tensor, rc: R
     if len(x) < rc.k + 2:
         return None
     v = unit_ball(rc.num_directions, z.shape[-1], generator).to(z)
-    return regularizer_value(sdf, z, x, v, rc.k, rc.mu_r, rc.mu_s, rc.model, rc.penalty, rc.alpha, rc.max_angle)
+    return regularizer_value(sdf, z, x, v, rc.k, rc.mu_r, rc.mu_s, rc.model, rc.penalty, rc.alpha, rc.max_angle,
+                             rc.normalize)
 
 
 def make_training_regularizer(cfg: Config, surface_points: torch.Tensor
