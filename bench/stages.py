@@ -4,6 +4,7 @@
     python bench/stages.py ablations   [--families chair,table,airplane] [--count 8] [--steps 600]
     python bench/stages.py scaling     [--family chair] [--counts 8,16] [--steps 300]
     python bench/stages.py all
+    (any of them with --set key=value config overrides, e.g. --set analysis.max_components=3)
 
 Every table trains small generators from scratch in temporary workspaces (a reduced
 cpu preset: ``--steps`` training steps; Stage II-IV settings of the cpu preset), so
@@ -44,11 +45,15 @@ from genanalysis.segmentation.stage import segment_stage
 from genanalysis.workspace import Workspace
 
 
+OVERRIDES: list[str] = []
+"""Extra ``key=value`` config overrides from ``--set`` (applied to every workspace)."""
+
+
 def bench_config(steps: int, extra: list[str] | None = None) -> Config:
     cfg = preset("cpu")
     cfg = apply_overrides(cfg, [f"train.steps={steps}", f"train.checkpoint_every={steps}",
                                 f"train.lr_decay_every={max(steps // 2, 1)}", "data.num_samples=60000",
-                                "data.num_surface=8000", "reconstruct.resolution=64"] + (extra or []))
+                                "data.num_surface=8000", "reconstruct.resolution=64"] + OVERRIDES + (extra or []))
     return cfg
 
 
@@ -164,7 +169,10 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=8)
     ap.add_argument("--counts", default="8,16")
     ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override, e.g. analysis.max_components=3")
     args = ap.parse_args()
+    OVERRIDES.extend(args.set)
     if args.what in ("generalized", "all"):
         table_generalized(args.family, args.count, args.steps)
     if args.what in ("ablations", "all"):
