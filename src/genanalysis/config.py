@@ -361,8 +361,10 @@ def _cpu() -> Config:
         train=TrainConfig(steps=2500, shapes_per_batch=8, samples_per_shape=2048, lr_net=1e-3, lr_latent=5e-3,
                           lr_decay_every=1000, checkpoint_every=250),
         fit=FitConfig(steps=400, lr=5e-3, samples_per_step=4096),
-        # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py)
-        regularizer=RegularizerConfig(every=2),
+        # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py); the paper's
+        # unnormalised sum at weight 1e-4 collapsed interpolated codes to one blob in bench/interpolation.py
+        # (800 steps, chairs), the scale-free ratio at 1e-3 did not
+        regularizer=RegularizerConfig(every=2, normalize="displacement", weight=1e-3),
         # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays well inside 15 min
         # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
         analysis=AnalysisConfig(num_points=500, num_fields=16),
