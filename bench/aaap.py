@@ -2,6 +2,12 @@
 
     python bench/aaap.py                 # everything (a few minutes on 2 cores)
     python bench/aaap.py --skip-train    # operator and regulariser only
+    OMP_WAIT_POLICY=PASSIVE python bench/aaap.py   # see below
+
+On a 2-core machine, OpenMP threads that spin after each torch op fight the
+NumPy/SciPy/CHOLMOD work of the regulariser (and of data loading) for the cores:
+measured here, OMP_WAIT_POLICY=PASSIVE made one regulariser call (500 points, 4
+directions) ~20x faster and an unregularised cpu-preset step ~5x faster.
 
 Prints four tables:
 0. the two-box check of DESIGN §9 (operator error against the exact velocity) over mu, k, model;
@@ -23,9 +29,8 @@ import time
 import tracemalloc
 from pathlib import Path
 
-os.environ.setdefault("TQDM_DISABLE", "1")  # no progress bars from the training runs (set before tqdm loads)
 
-import numpy as np  # noqa: E402
+import numpy as np
 import torch
 
 from genanalysis.aaap.energy import aaap_matrices
