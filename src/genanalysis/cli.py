@@ -127,6 +127,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     cfg = _resolve_config(args, args.workspace)
     entry = evaluate_stage(args.workspace, cfg, protocol=args.protocol, gt=args.gt)
+    if entry.get("rows"):
+        from genanalysis.evaluation.table import format_table
+
+        print(format_table(entry["rows"]))
     if "mean" in entry and "per_shape" in entry:
         print(f"{entry.get('protocol', args.protocol)}: mean {entry['mean']:.6g} over {len(entry['per_shape'])} shapes")
     return 0
@@ -188,6 +192,40 @@ def cmd_export_labels(args: argparse.Namespace) -> int:
     report = export_labels(args.workspace, args.out)
     print(f"wrote {len(report['written'])} label files to {report['out']}")
     return 0
+
+
+def cmd_transfer_labels(args: argparse.Namespace) -> int:
+    from genanalysis.transfer.stage import transfer_labels
+
+    cfg = _resolve_config(args, args.workspace)
+    if args.no_match:
+        cfg.transfer.run_missing = False
+    report = transfer_labels(args.workspace, cfg, args.source, args.labels)
+    print(f"wrote labels of {len(report['written'])} shapes to {report['out']}, failed {len(report['failed'])}")
+    return 0 if not report["failed"] else 1
+
+
+def cmd_transfer_keypoints(args: argparse.Namespace) -> int:
+    from genanalysis.transfer.stage import transfer_keypoints
+
+    cfg = _resolve_config(args, args.workspace)
+    if args.no_match:
+        cfg.transfer.run_missing = False
+    report = transfer_keypoints(args.workspace, cfg, args.source, args.keypoints)
+    print(f"wrote keypoints of {len(report['written'])} shapes to {report['out']}, failed {len(report['failed'])}")
+    return 0 if not report["failed"] else 1
+
+
+def cmd_transfer_attribute(args: argparse.Namespace) -> int:
+    from genanalysis.transfer.stage import transfer_attribute
+
+    cfg = _resolve_config(args, args.workspace)
+    if args.no_match:
+        cfg.transfer.run_missing = False
+    report = transfer_attribute(args.workspace, cfg, args.source, args.values, on=args.on, name=args.name)
+    print(f"wrote {report['on']} values of {len(report['written'])} shapes to {report['out']}, "
+          f"failed {len(report['failed'])}")
+    return 0 if not report["failed"] else 1
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -317,6 +355,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workspace", required=True)
     p.add_argument("--out", metavar="DIR", help="folder (default: WS/segmentation/export)")
     p.set_defaults(func=cmd_export_labels)
+
+    p = sub.add_parser("transfer-labels", help="carry part labels of source shapes to every other shape")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--source", required=True, metavar="ID[,ID...]", help="labelled source shape(s)")
+    p.add_argument("--labels", required=True, metavar="DIR", help="folder of <id>.txt, one label per input point/face")
+    p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_transfer_labels)
+
+    p = sub.add_parser("transfer-keypoints", help="carry keypoints of a source shape to every other shape")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--source", required=True, metavar="ID")
+    p.add_argument("--keypoints", required=True, metavar="FILE.json",
+                   help='{"keypoints": [{"name"/"semantic_id", "xyz"}]} or KeypointNet annotations')
+    p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_transfer_keypoints)
+
+    p = sub.add_parser("transfer-attribute", help="carry a per-point/vertex/face array of a source to every other shape")
+    p.add_argument("--workspace", required=True)
+    p.add_argument("--source", required=True, metavar="ID")
+    p.add_argument("--values", required=True, metavar="FILE.npy", help="one row per input point/vertex (or face)")
+    p.add_argument("--on", choices=["points", "vertices", "faces"], help="what the rows are (default: by count)")
+    p.add_argument("--name", help="output name (default: the file's stem)")
+    p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_transfer_attribute)
 
     p = sub.add_parser("run", help="all stages end to end, resuming whatever is already done")
     p.add_argument("--data", required=True, help="dataset folder or builtin:<family>[:<count>]")

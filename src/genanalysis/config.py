@@ -226,6 +226,22 @@ class SegmentConfig:
 
 
 @dataclass
+class TransferConfig:
+    """Transfer commands and the label / keypoint / region transfer protocols (DESIGN §9)."""
+
+    sources: str | None = None
+    """Comma-separated source ids of ``label-transfer-pdc`` / ``pck-keypointnet`` (None: chosen per category)."""
+    num_sources: int = 5
+    """Sources per category when they are chosen (the protocol: 5), fewer when the category is small."""
+    k: int = 10
+    """Carried source points voting for each target point (PDC: 10)."""
+    tau: float = 3.0
+    """Softmax temperature of the votes, softmax(-tau d), d in the normalised frame (PDC: 3)."""
+    run_missing: bool = True
+    """Run Stage III for (source, target) pairs without a match file; False: such a pair is an error."""
+
+
+@dataclass
 class Config:
     """Everything a workspace was made with."""
 
@@ -241,6 +257,7 @@ class Config:
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
     match: MatchConfig = field(default_factory=MatchConfig)
     segment: SegmentConfig = field(default_factory=SegmentConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

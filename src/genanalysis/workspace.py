@@ -197,6 +197,23 @@ class Workspace:
         return self.segmentation_dir / "export"
 
     @property
+    def transfer_dir(self) -> Path:
+        """Outputs of ``transfer-labels`` / ``transfer-keypoints`` / ``transfer-attribute``."""
+        return self.root / "transfer"
+
+    def transfer_labels(self, shape_id: str) -> Path:
+        """Transferred part label per input point or face, one integer a line."""
+        return self.transfer_dir / "labels" / f"{shape_id}.txt"
+
+    def transfer_keypoints(self, shape_id: str) -> Path:
+        """Transferred keypoints of one target (JSON)."""
+        return self.transfer_dir / "keypoints" / f"{shape_id}.json"
+
+    def transfer_attribute(self, name: str, shape_id: str) -> Path:
+        """Transferred per-point / per-vertex / per-face array ``name`` of one target (.npy)."""
+        return self.transfer_dir / "attributes" / name / f"{shape_id}.npy"
+
+    @property
     def interpolations_dir(self) -> Path:
         return self.root / "interpolations"
 

@@ -128,11 +128,32 @@ def _coseg_daenet(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     return coseg_daenet_protocol(ws, cfg, gt)
 
 
+def _label_transfer(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
+    from genanalysis.evaluation.transfer_stage import label_transfer_protocol
+
+    return label_transfer_protocol(ws, cfg, gt)
+
+
+def _pck(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
+    from genanalysis.evaluation.transfer_stage import pck_protocol
+
+    return pck_protocol(ws, cfg, gt)
+
+
+def _region_transfer(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
+    from genanalysis.evaluation.transfer_stage import region_protocol
+
+    return region_protocol(ws, cfg, gt)
+
+
 PROTOCOLS: dict[str, Callable[[Workspace, Config, Any], dict[str, Any]]] = {
     "chamfer-l2": chamfer_protocol,
     "procedural-gt": _procedural_gt,
     "coseg-vote": _coseg_vote,
     "coseg-daenet": _coseg_daenet,
+    "label-transfer-pdc": _label_transfer,
+    "pck-keypointnet": _pck,
+    "region-transfer-bsrc": _region_transfer,
 }
 """Protocol name -> function(ws, cfg, gt) returning the entry stored under that name in metrics.json."""
 
