@@ -169,7 +169,7 @@ def test_analyze_skips_empty_and_disconnected_reconstructions(ws, tmp_path):
     before = {i: cws.analysis(i).read_bytes() for i in ids}
     trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)).export(cws.reconstruction(ids[1]), file_type="ply")
     _two_component_mesh().export(cws.reconstruction(ids[2]), file_type="ply")
-    report = analyze_stage(cws, _cfg(), force=True)
+    report = analyze_stage(cws, apply_overrides(_cfg(), ["analysis.max_components=1"]), force=True)
     assert report["done"] == [ids[0]]
     assert set(report["failed"]) == {ids[1], ids[2]}
     assert str(cws.reconstruction(ids[1])) in report["failed"][ids[1]] and "empty" in report["failed"][ids[1]]

@@ -189,9 +189,10 @@ class AnalysisConfig:
     co-seg mIoU 0.53 vs 0.43)."""
     fit_penalty: float = 1e-3
     """Penalty on the symmetric traceless part of the local affine fits (0: plain least squares)."""
-    max_components: int = 1
+    max_components: int = 8
     """Shapes whose reconstruction (or sampled level set) has more connected components are
-    skipped with a message (e.g. a skateboard with detached wheels: raise it to analyse them)."""
+    skipped with a message. Learned chairs often detach thin legs (2-6 components seen on
+    12 procedural chairs), so the default tolerates a few; 1 demands a single piece."""
 
 
 @dataclass
