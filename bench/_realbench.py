@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from genanalysis.config import Config, preset
+from genanalysis.errors import GenAnalysisError
 from genanalysis.evaluation.stage import evaluate_stage
 from genanalysis.evaluation.table import format_table
 from genanalysis.pipeline import apply_overrides, run_pipeline
@@ -80,7 +81,7 @@ def run_collection(data: Path, out: Path, name: str, args: argparse.Namespace,
         for protocol, gt in protocols:
             try:
                 evaluate_stage(ws, cfg, protocol=protocol, gt=gt)
-            except Exception as err:  # report and go on: one protocol failing must not hide the others
+            except GenAnalysisError as err:  # report and go on: one protocol failing must not hide the others
                 print(f"{name}/{variant}: {protocol} failed: {err}")
         records = ws.read_shapes()
         results[variant] = {"metrics": read_json(ws.metrics_json) if ws.metrics_json.exists() else {},

@@ -344,3 +344,23 @@ def test_region_transfer_protocol(bsrc_ws, capsys):
     report = transfer_labels(ws, cfg, "chair1", labels, targets=["chair2"])
     out = np.array(ws.transfer_labels("chair2").read_text().split(), dtype=np.int64)
     assert report["written"] == ["chair2"] and out.shape == (8192,) and out.min() >= 0
+    # per-face values of a point cloud are refused, naming the file
+    np.save(ws.root.parent / "f.npy", np.zeros(8192))
+    with pytest.raises(InputError, match="point cloud") as info:
+        transfer_attribute(ws, cfg, "chair1", ws.root.parent / "f.npy", on="faces")
+    assert str(ws.root.parent / "f.npy") in str(info.value)
+
+
+def test_read_keypoint_file_on_keypointnet_annotations(data_root):
+    from genanalysis.transfer.stage import read_keypoint_file
+
+    path = data_root / "keypointnet" / "annotations" / "chair.json"
+    model = "88382b877be91b2a572f8e1c1caad99e"
+    kps = read_keypoint_file(path, f"03001627_{model}", {"key": model})
+    raw = next(e for e in json.loads(path.read_text()) if e["model_id"] == model)
+    assert len(kps) == len(raw["keypoints"]) == 10
+    assert [k["semantic_id"] for k in kps] == [k["semantic_id"] for k in raw["keypoints"]]
+    np.testing.assert_array_equal(np.stack([k["xyz"] for k in kps]), [k["xyz"] for k in raw["keypoints"]])
+    with pytest.raises(InputError, match="no annotation entry") as info:
+        read_keypoint_file(path, "not_a_model")
+    assert str(path) in str(info.value)

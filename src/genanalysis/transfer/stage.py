@@ -373,10 +373,11 @@ def _resolve_on(shape, on: str | None, rows: int, path: Path) -> str:
     on = "points" if on == "vertices" else on
     if on not in ("points", "faces"):
         raise InputError(f"--on must be points, vertices or faces, got {on!r}", path)
+    if on == "faces" and not n_faces:
+        raise InputError("values on faces, but the source is a point cloud", path)
     want = n_pts if on == "points" else n_faces
     if rows != want:
-        raise InputError(f"{rows} rows but the source has {want} {on if n_faces or on == 'points' else 'faces'}",
-                         path)
+        raise InputError(f"{rows} rows but the source has {want} {on}", path)
     return on
 
 
