@@ -206,7 +206,9 @@ class MatchConfig:
     projection_tol: float = 1e-4
     """Joint projection stops when max |g| falls below this."""
     max_residual: float = 1e-2
-    """A pair whose final max |g| exceeds this failed to reach the target (skipped)."""
+    """A matched point with final |g| above this did not reach the target (weight 0)."""
+    min_landed: float = 0.5
+    """A pair where a smaller fraction of the points reaches the target is skipped."""
     min_weight: float = 1e-3
     """A pair whose mean weight is below this has no overlap (skipped)."""
 

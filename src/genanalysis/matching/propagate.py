@@ -18,7 +18,7 @@ import torch
 from genanalysis.aaap.energy import AAAPMatrices, Model, Penalty, affine_from_coefficients, aaap_matrices
 from genanalysis.aaap.neighbors import knn_neighborhoods
 from genanalysis.aaap.operator import AAAPSolver, aaap_operator
-from genanalysis.aaap.surface import SDF, sdf_gradients
+from genanalysis.aaap.surface import SDF, newton_project, sdf_gradients
 from genanalysis.errors import InputError
 
 
@@ -28,6 +28,8 @@ class Projection(NamedTuple):
     max_residual: float
     """max_i |g(p_i, z)| after the last iteration."""
     iterations: int
+    residuals: np.ndarray
+    """(n,) |g(p_i, z)| after the last iteration."""
 
 
 class MatchResult(NamedTuple):
@@ -39,6 +41,8 @@ class MatchResult(NamedTuple):
     """(n,) float64: accumulated distortion e_i (units of the normalised frame)."""
     max_residual: float
     """max_i |g(p_i, z')| of the final points."""
+    residuals: np.ndarray
+    """(n,) |g(p_i, z')| of the final points."""
     path: list[np.ndarray]
     """The K + 2 point sets P^0 .. P^{K+1} (source samples first, final points last)."""
 
@@ -70,7 +74,8 @@ def local_distortion(points: np.ndarray, moved: np.ndarray, matrices: AAAPMatric
 
 
 def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAAPMatrices,
-                    tol: float = 1e-4, max_iterations: int = 8) -> Projection:
+                    tol: float = 1e-4, max_iterations: int = 8, fallback_steps: int = 10,
+                    fallback_max_step: float = 0.05) -> Projection:
     """Gauss-Newton projection of ``points`` onto g(., z) = 0 with least-AAAP-energy corrections.
 
     Each iteration solves min delta^T L delta s.t. g(p_i) + grad g(p_i) . delta_i = 0,
@@ -84,6 +89,8 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
     points : (n, 3) points near it.
     matrices : AAAP matrices of ``points`` (reused for every iteration).
     tol : stop when max |g| < tol.
+    fallback_steps : per-point Newton steps (each at most ``fallback_max_step`` long) applied
+        when the joint iterations end above ``tol``; 0 disables them.
     """
     p = np.asarray(points, np.float64).copy()
     it = 0
@@ -91,11 +98,19 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
         grads = sdf_gradients(sdf, torch.as_tensor(p, dtype=z.dtype, device=z.device), z, with_grad_z=False)
         g = grads.values.cpu().double().numpy()
         if np.abs(g).max() < tol:
-            return Projection(p, float(np.abs(g).max()), it - 1)
+            return Projection(p, float(np.abs(g).max()), it - 1, np.abs(g))
         solver = AAAPSolver.from_matrices(p, grads.grad_x.cpu().double().numpy(), matrices)
         p = p + solver.solve(g)
-    g = sdf_gradients(sdf, torch.as_tensor(p, dtype=z.dtype, device=z.device), z, with_grad_z=False).values
-    return Projection(p, float(g.abs().max()), it)
+    x = torch.as_tensor(p, dtype=z.dtype, device=z.device)
+    g = sdf_gradients(sdf, x, z, with_grad_z=False).values
+    if fallback_steps and float(g.abs().max()) >= tol:
+        # Points whose neighbourhood has nowhere to go on the next shape (a part that
+        # vanishes) are pulled onto the surface one by one; their distortion records the jump.
+        x = newton_project(sdf, x, z, steps=fallback_steps, max_step=fallback_max_step)
+        g = sdf_gradients(sdf, x, z, with_grad_z=False).values
+        p = x.cpu().double().numpy()
+    residuals = g.abs().cpu().double().numpy()
+    return Projection(p, float(residuals.max()), it, residuals)
 
 
 def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, source_points: np.ndarray,
@@ -125,7 +140,7 @@ def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, sourc
     codes = [z0 + (t / (num_steps + 1)) * (z1 - z0) for t in range(num_steps + 2)]
     path = [p]
     distortion = np.zeros(len(p))
-    residual = 0.0
+    residuals = np.zeros(len(p))
     for zk, znext in zip(codes[:-1], codes[1:]):
         op = aaap_operator(sdf, zk, p, k, mu_r, mu_s, model, penalty)
         v = (znext - zk).detach().cpu().double().numpy()
@@ -135,10 +150,10 @@ def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, sourc
         matrices = aaap_matrices(predicted, nbhd, mu_r, mu_s, model, penalty)
         proj = project_jointly(sdf, znext, predicted, matrices, tol, max_projection_iterations)
         distortion += local_distortion(p, proj.points, op.solver.matrices)
-        residual = proj.max_residual
+        residuals = proj.residuals
         p = proj.points
         path.append(p)
-    return MatchResult(p, confidence(distortion), distortion, residual, path)
+    return MatchResult(p, confidence(distortion), distortion, float(residuals.max()), residuals, path)
 
 
 def confidence(distortion: np.ndarray) -> np.ndarray:

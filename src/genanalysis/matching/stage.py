@@ -10,7 +10,8 @@ carried point gets the index of the nearest target analysis sample. Written to
     nearest (n,) int64             nearest target analysis sample
     weight (n,) float32            confidence w in [0, 1]; 0 where the point landed off the target
     distortion (n,) float32        accumulated distortion e_i
-    max_residual ()                max |g(., z_target)| of the landed points
+    max_residual ()                max |g(., z_target)| over the landed points
+    landed_fraction ()             fraction of the points with |g| <= match.max_residual
 """
 
 from __future__ import annotations
@@ -101,7 +102,8 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
     """Match the analysis samples of ``source`` onto ``target`` (dicts of :func:`read_analysis`).
 
     Raises InputError naming ``path`` when the projection does not reach the target
-    level set (max |g| > ``match.max_residual``) or no point lands on it with weight.
+    level set for at least ``match.min_landed`` of the points (|g| <= ``match.max_residual``) or
+    no point lands on it with weight. Points that do not land get weight 0.
     """
     from genanalysis.matching.propagate import match_shapes
 
@@ -111,16 +113,19 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
                           tol=mc.projection_tol)
     if not np.isfinite(result.points).all() or not np.isfinite(result.max_residual):
         raise InputError("projection onto the target diverged (non-finite points)", path)
-    if result.max_residual > mc.max_residual:
-        raise InputError(f"projection failed: max |g| = {result.max_residual:.3g} > {mc.max_residual:g} "
-                         f"on the target level set (no overlap)", path)
-    nearest, weight = landed_weights(result.points, result.weight, target["points"].astype(np.float64))
+    landed = result.residuals <= mc.max_residual
+    if landed.mean() < mc.min_landed:
+        raise InputError(f"projection failed: only {landed.mean():.0%} of the points reach the target level set "
+                         f"(|g| <= {mc.max_residual:g}; max |g| = {result.max_residual:.3g}; no overlap)", path)
+    nearest, weight = landed_weights(result.points, np.where(landed, result.weight, 0.0),
+                                     target["points"].astype(np.float64))
     if float(np.mean(weight)) < mc.min_weight:
         raise InputError(f"no overlap: mean weight {float(np.mean(weight)):.3g} < {mc.min_weight:g}", path)
     return {"source_points": source["points"].astype(np.float32),
             "target_points": result.points.astype(np.float32), "nearest": nearest,
             "weight": weight.astype(np.float32), "distortion": result.distortion.astype(np.float32),
-            "max_residual": np.float64(result.max_residual)}
+            "max_residual": np.float64(result.residuals[landed].max()),
+            "landed_fraction": np.float64(landed.mean())}
 
 
 def _stale(ws: Workspace, source: str, target: str) -> bool:
