@@ -1,5 +1,6 @@
 """Affine-fit distance: exact affine fields, two-part separation, naive float64 loop, chunking."""
 
+import box_samples
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -10,30 +11,10 @@ from genanalysis.errors import ConfigError, InputError
 
 
 def box_surface(lo, hi, n, rng):
-    """n points uniform on the surface of the axis-aligned box [lo, hi]."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    ext = hi - lo
-    areas = np.array([ext[1] * ext[2], ext[0] * ext[2], ext[0] * ext[1]]).repeat(2)
-    face = rng.choice(6, n, p=areas / areas.sum())
-    p = lo + rng.random((n, 3)) * ext
-    axis, side = face // 2, face % 2
-    p[np.arange(n), axis] = np.where(side == 1, hi[axis], lo[axis])
-    return p
+    return box_samples.box_surface(lo, hi, n, rng)[0]
 
 
-def two_boxes(n, rng):
-    """A slab and an upright plate overlapping it; samples and part label (0 / 1)."""
-    boxes = [([-0.6, -0.15, -0.5], [0.6, 0.15, 0.5]), ([-0.6, 0.05, 0.2], [0.6, 1.0, 0.5])]
-    pts, lab = [], []
-    for k, (lo, hi) in enumerate(boxes):
-        p = box_surface(lo, hi, 2 * n, rng)
-        olo, ohi = (np.asarray(b, float) for b in boxes[1 - k])
-        keep = ~np.all((p > olo) & (p < ohi), axis=1)
-        pts.append(p[keep])
-        lab.append(np.full(keep.sum(), k))
-    P, L = np.concatenate(pts), np.concatenate(lab)
-    sel = rng.choice(len(P), n, replace=False)
-    return P[sel], L[sel]
+two_boxes = box_samples.slab_and_plate
 
 
 def skew(c):

@@ -1,5 +1,6 @@
 """Algorithm 1: block affinity against its definition, FPS choice of K, co-segmentation of two-box shapes."""
 
+import box_samples
 import numpy as np
 import pytest
 import scipy.sparse
@@ -21,27 +22,13 @@ from genanalysis.segmentation import (
 )
 
 
-def box_surface(lo, hi, n, rng):
-    """n points uniform on the surface of the box [lo, hi] and their outward normals."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    ext = hi - lo
-    areas = np.array([ext[1] * ext[2], ext[0] * ext[2], ext[0] * ext[1]]).repeat(2)
-    face = rng.choice(6, n, p=areas / areas.sum())
-    p = lo + rng.random((n, 3)) * ext
-    axis, side = face // 2, face % 2
-    p[np.arange(n), axis] = np.where(side == 1, hi[axis], lo[axis])
-    N = np.zeros((n, 3))
-    N[np.arange(n), axis] = np.where(side == 1, 1.0, -1.0)
-    return p, N
-
-
 def two_box_shape(n, width, height, rng):
     """Slab + upright plate set into it: samples, normals, part label, part-local coordinates."""
     boxes = [([-width, -0.15, -0.5], [width, 0.15, 0.5]), ([-0.8 * width, 0.05, 0.1], [0.8 * width, height, 0.4])]
     pts, nor, lab, loc = [], [], [], []
     for k, (lo, hi) in enumerate(boxes):
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        p, N = box_surface(lo, hi, 2 * n, rng)
+        p, N = box_samples.box_surface(lo, hi, 2 * n, rng)
         olo, ohi = (np.asarray(b, float) for b in boxes[1 - k])
         keep = ~np.all((p > olo) & (p < ohi), axis=1)
         pts.append(p[keep]); nor.append(N[keep]); lab.append(np.full(keep.sum(), k))

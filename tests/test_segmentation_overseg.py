@@ -1,5 +1,6 @@
 """Normalized-cut over-segmentation: counts, connectivity, purity, errors."""
 
+import box_samples
 import numpy as np
 import pytest
 import scipy.sparse.csgraph
@@ -10,29 +11,8 @@ from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation import knn_graph, oversegment, segment_adjacency
 
 
-def box_surface(lo, hi, n, rng):
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    ext = hi - lo
-    areas = np.array([ext[1] * ext[2], ext[0] * ext[2], ext[0] * ext[1]]).repeat(2)
-    face = rng.choice(6, n, p=areas / areas.sum())
-    p = lo + rng.random((n, 3)) * ext
-    axis, side = face // 2, face % 2
-    p[np.arange(n), axis] = np.where(side == 1, hi[axis], lo[axis])
-    return p
-
-
 def two_box_shape(n, rng):
-    boxes = [([-0.6, -0.15, -0.5], [0.6, 0.15, 0.5]), ([-0.6, 0.05, 0.2], [0.6, 1.0, 0.5])]
-    pts, lab = [], []
-    for k, (lo, hi) in enumerate(boxes):
-        p = box_surface(lo, hi, 2 * n, rng)
-        olo, ohi = (np.asarray(b, float) for b in boxes[1 - k])
-        keep = ~np.all((p > olo) & (p < ohi), axis=1)
-        pts.append(p[keep])
-        lab.append(np.full(keep.sum(), k))
-    P, L = np.concatenate(pts), np.concatenate(lab)
-    sel = rng.choice(len(P), n, replace=False)
-    P, L = P[sel], L[sel]
+    P, L = box_samples.slab_and_plate(n, rng)
     nb = cKDTree(P).query(P, 11)[1][:, 1:]
     U = np.zeros((4, n, 3))
     for li in range(4):
