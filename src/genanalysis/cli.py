@@ -194,12 +194,17 @@ def cmd_export_labels(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_transfer_labels(args: argparse.Namespace) -> int:
-    from genanalysis.transfer.stage import transfer_labels
-
+def _transfer_config(args: argparse.Namespace):
     cfg = _resolve_config(args, args.workspace)
     if args.no_match:
         cfg.transfer.run_missing = False
+    return cfg
+
+
+def cmd_transfer_labels(args: argparse.Namespace) -> int:
+    from genanalysis.transfer.stage import transfer_labels
+
+    cfg = _transfer_config(args)
     report = transfer_labels(args.workspace, cfg, args.source, args.labels)
     print(f"wrote labels of {len(report['written'])} shapes to {report['out']}, failed {len(report['failed'])}")
     return 0 if not report["failed"] else 1
@@ -208,9 +213,7 @@ def cmd_transfer_labels(args: argparse.Namespace) -> int:
 def cmd_transfer_keypoints(args: argparse.Namespace) -> int:
     from genanalysis.transfer.stage import transfer_keypoints
 
-    cfg = _resolve_config(args, args.workspace)
-    if args.no_match:
-        cfg.transfer.run_missing = False
+    cfg = _transfer_config(args)
     report = transfer_keypoints(args.workspace, cfg, args.source, args.keypoints)
     print(f"wrote keypoints of {len(report['written'])} shapes to {report['out']}, failed {len(report['failed'])}")
     return 0 if not report["failed"] else 1
@@ -219,9 +222,7 @@ def cmd_transfer_keypoints(args: argparse.Namespace) -> int:
 def cmd_transfer_attribute(args: argparse.Namespace) -> int:
     from genanalysis.transfer.stage import transfer_attribute
 
-    cfg = _resolve_config(args, args.workspace)
-    if args.no_match:
-        cfg.transfer.run_missing = False
+    cfg = _transfer_config(args)
     report = transfer_attribute(args.workspace, cfg, args.source, args.values, on=args.on, name=args.name)
     print(f"wrote {report['on']} values of {len(report['written'])} shapes to {report['out']}, "
           f"failed {len(report['failed'])}")
@@ -433,8 +434,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("genanalysis: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # output piped into e.g. `head`
-        sys.stderr.close()
+    except BrokenPipeError:  # stdout closed by its reader (e.g. `| head`): stop quietly
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
         return 0
 
 

@@ -262,6 +262,18 @@ class Workspace:
             raise WorkspaceError("must hold a JSON list of shape records", self.shapes_json)
         return data
 
+    def coded_ids(self, shape_ids: list[str] | None, what: str) -> list[str]:
+        """``shape_ids`` checked against shapes.json; None: every shape with a code in latents/."""
+        known = [str(r["id"]) for r in self.read_shapes()]
+        if shape_ids is None:
+            shape_ids = [i for i in known if self.latent(i).exists()]
+            if not shape_ids:
+                raise WorkspaceError(f"no codes to {what} (run `genanalysis fit` first)", self.latents_dir)
+        unknown = [i for i in shape_ids if i not in set(known)]
+        if unknown:
+            raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", self.shapes_json)
+        return list(shape_ids)
+
     def write_shapes(self, records: list[dict[str, Any]]) -> None:
         atomic_write_json(self.shapes_json, records)
 

@@ -165,15 +165,7 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     from genanalysis.model.reconstruct import read_latent
 
     ws = ws if isinstance(ws, Workspace) else Workspace(ws)
-    records = {str(r["id"]): r for r in ws.read_shapes()}
-    if shape_ids is None:
-        shape_ids = [i for i in records if ws.latent(i).exists()]
-        if not shape_ids:
-            raise WorkspaceError("no codes to analyse (run `genanalysis fit` first)", ws.latents_dir)
-    unknown = [i for i in shape_ids if i not in records]
-    if unknown:
-        raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
-    todo = shard_items(list(shape_ids), shard)
+    todo = shard_items(ws.coded_ids(shape_ids, "analyse"), shard)
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
     pending = [i for i in todo if force or _stale(ws, i)]
     report["skipped"] = [i for i in todo if i not in pending]

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_points, subsample_points
-from genanalysis.workspace import Workspace, atomic_write_json, atomic_write_text
+from genanalysis.workspace import Workspace, atomic_write_text
 
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
 

@@ -17,7 +17,7 @@ from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.model.checkpoint import load_trained
 from genanalysis.model.device import resolve_device
-from genanalysis.workspace import Workspace, atomic_path, atomic_write_json, read_json, shard_items
+from genanalysis.workspace import Workspace, atomic_path, atomic_write_json, shard_items
 
 SdfFn = Callable[[Tensor, Tensor], Tensor]
 
@@ -164,14 +164,7 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     ws = ws if isinstance(ws, Workspace) else Workspace(ws)
     device = resolve_device(cfg.device)
     records = {str(r["id"]): r for r in ws.read_shapes()}
-    if shape_ids is None:
-        shape_ids = [i for i in records if ws.latent(i).exists()]
-        if not shape_ids:
-            raise WorkspaceError("no codes to reconstruct (run `genanalysis fit` first)", ws.latents_dir)
-    unknown = [i for i in shape_ids if i not in records]
-    if unknown:
-        raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
-    todo = shard_items(list(shape_ids), shard)
+    todo = shard_items(ws.coded_ids(shape_ids, "reconstruct"), shard)
     model = load_trained(ws, cfg, device)
     rc = cfg.reconstruct
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}

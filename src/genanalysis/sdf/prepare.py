@@ -29,7 +29,7 @@ from genanalysis.sdf.normals import estimate_normals
 from genanalysis.sdf.pointcloud import sample_sdf_pointcloud
 from genanalysis.sdf.repair import repair_mesh
 from genanalysis.sdf.sampling import SdfSamples
-from genanalysis.workspace import Workspace, atomic_save_npz, atomic_write_json, read_json, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npz, read_json, shard_items
 
 BUILTIN_COUNT = 16
 """Shapes made by ``builtin:<family>`` when no count is given."""
