@@ -383,8 +383,10 @@ def _cpu() -> Config:
         fit=FitConfig(steps=400, lr=5e-3, samples_per_step=4096),
         # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py); the paper's
         # unnormalised sum at weight 1e-4 collapsed interpolated codes to one blob in bench/interpolation.py
-        # (800 steps, chairs), the scale-free ratio at 1e-3 did not
-        regularizer=RegularizerConfig(every=2, normalize="displacement", weight=1e-3),
+        # (800 steps, chairs), the scale-free ratio did not. On 12 chairs x 2500 steps the scale-free ratio at
+        # 1e-4 lowers the non-affine fraction as much as 1e-3 (0.156 vs 0.159, NR 0.192) at a third of the
+        # Chamfer cost (6.6e-3 vs 17.8e-3, NR 2.9e-3) and with lower correspondence error (bench/regularizer.py)
+        regularizer=RegularizerConfig(every=2, normalize="displacement", weight=1e-4),
         # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays well inside 15 min
         # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
         analysis=AnalysisConfig(num_points=500, num_fields=16),
