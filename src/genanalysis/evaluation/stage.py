@@ -19,6 +19,9 @@ from tqdm import tqdm
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_points, subsample_points
+from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol, coseg_vote_protocol
+from genanalysis.evaluation.procedural import procedural_gt_protocol
+from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_protocol, region_protocol
 from genanalysis.workspace import Workspace, atomic_write_text
 
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
@@ -110,50 +113,14 @@ def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -
             "by_split": by_split, "points": NUM_POINTS, "frame": "normalised", "failed": failed}
 
 
-def _procedural_gt(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
-    from genanalysis.evaluation.procedural import procedural_gt_protocol
-
-    return procedural_gt_protocol(ws, cfg, gt)
-
-
-def _coseg_vote(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
-    from genanalysis.evaluation.coseg_stage import coseg_vote_protocol
-
-    return coseg_vote_protocol(ws, cfg, gt)
-
-
-def _coseg_daenet(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
-    from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol
-
-    return coseg_daenet_protocol(ws, cfg, gt)
-
-
-def _label_transfer(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
-    from genanalysis.evaluation.transfer_stage import label_transfer_protocol
-
-    return label_transfer_protocol(ws, cfg, gt)
-
-
-def _pck(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
-    from genanalysis.evaluation.transfer_stage import pck_protocol
-
-    return pck_protocol(ws, cfg, gt)
-
-
-def _region_transfer(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
-    from genanalysis.evaluation.transfer_stage import region_protocol
-
-    return region_protocol(ws, cfg, gt)
-
-
 PROTOCOLS: dict[str, Callable[[Workspace, Config, Any], dict[str, Any]]] = {
     "chamfer-l2": chamfer_protocol,
-    "procedural-gt": _procedural_gt,
-    "coseg-vote": _coseg_vote,
-    "coseg-daenet": _coseg_daenet,
-    "label-transfer-pdc": _label_transfer,
-    "pck-keypointnet": _pck,
-    "region-transfer-bsrc": _region_transfer,
+    "procedural-gt": procedural_gt_protocol,
+    "coseg-vote": coseg_vote_protocol,
+    "coseg-daenet": coseg_daenet_protocol,
+    "label-transfer-pdc": label_transfer_protocol,
+    "pck-keypointnet": pck_protocol,
+    "region-transfer-bsrc": region_protocol,
 }
 """Protocol name -> function(ws, cfg, gt) returning the entry stored under that name in metrics.json."""
 
