@@ -1,4 +1,4 @@
-"""Algorithm 1: block affinity against its definition, FPS choice of K, co-segmentation of two-box shapes."""
+"""Algorithm 1: block affinity against its definition, choice of K (FPS, silhouette), co-segmentation of two-box shapes."""
 
 import box_samples
 import numpy as np
@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.errors import ConfigError, InputError
+from genanalysis.segmentation.spectral import kmeans_parts, normalize_rows, silhouette_num_parts
 from genanalysis.segmentation import (
     block_affinity,
     choose_num_parts,
@@ -72,9 +73,10 @@ def collection():
     return shapes, Ds, segs, corr
 
 
-def test_cosegmentation_recovers_two_consistent_parts(collection):
+@pytest.mark.parametrize("clustering", ["njw", "fps-gmm"])
+def test_cosegmentation_recovers_two_consistent_parts(collection, clustering):
     shapes, Ds, segs, corr = collection
-    res = cosegment(Ds, segs, [s[0] for s in shapes], corr, num_similar=2)
+    res = cosegment(Ds, segs, [s[0] for s in shapes], corr, num_similar=2, clustering=clustering)
     assert res.num_parts == 2
     # one global mapping part -> box for every shape (consistency), accurate per sample
     part_of_box = [np.bincount(np.concatenate([sl[L == k] for sl, (_, L, _) in zip(res.sample_labels, shapes)])).argmax()
@@ -96,6 +98,40 @@ def test_given_number_of_parts_and_too_many(collection):
         cosegment(Ds, segs, pts, corr, num_parts=91)
     with pytest.raises(ConfigError, match="num_parts"):
         cosegment(Ds, segs, pts, corr, num_parts=0)
+    with pytest.raises(ConfigError, match="clustering = 'spectral'"):
+        cosegment(Ds, segs, pts, corr, clustering="spectral")
+
+
+def _blobs(centres, per=30, spread=0.05, seed=0):
+    rng = np.random.default_rng(seed)
+    C = np.asarray(centres, float)
+    return np.repeat(C, per, axis=0) + spread * rng.standard_normal((len(C) * per, C.shape[1])), np.repeat(np.arange(len(C)), per)
+
+
+def test_normalize_rows_gives_unit_rows_and_keeps_zero_rows():
+    X = np.array([[3.0, 4.0], [0.0, 0.0], [-2.0, 0.0]])
+    np.testing.assert_allclose(normalize_rows(X), [[0.6, 0.8], [0.0, 0.0], [-1.0, 0.0]])
+
+
+def test_kmeans_parts_finds_separated_blobs_with_soft_memberships():
+    X, truth = _blobs([[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    res = kmeans_parts(X, 3)
+    # a bijection between found and true clusters
+    assert len({(a, b) for a, b in zip(res.labels, truth)}) == 3
+    np.testing.assert_allclose(res.probabilities.sum(axis=1), 1.0)
+    assert res.probabilities.max(axis=1).min() > 0.99  # well separated: memberships almost hard
+    assert kmeans_parts(X, 1).probabilities.shape == (90, 1)
+    with pytest.raises(ConfigError, match=r"num_parts = 91 must lie in \[1, 90\]"):
+        kmeans_parts(X, 91)
+
+
+@pytest.mark.parametrize("count", [2, 3, 4, 5])
+def test_silhouette_chooses_the_number_of_blobs(count):
+    centres = np.eye(5)[:count]
+    X, _ = _blobs(centres, seed=count)
+    K, scores = silhouette_num_parts(X, 8)
+    assert K == count and scores.shape == (7,)
+    assert silhouette_num_parts(X[:2], 8)[0] == 1  # too few rows to compare
 
 
 def test_repeated_embedding_positions_limit_num_parts():

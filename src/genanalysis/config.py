@@ -226,6 +226,10 @@ class SegmentConfig:
     """False: the No-TanAnal ablation."""
     max_parts: int = 10
     """Largest number of parts considered when num_parts is None."""
+    intra_links: str = "dense"
+    """Links between one shape's segments: "dense" (every pair, DESIGN §8.2) or "adjacent" (touching ones)."""
+    clustering: str = "njw"
+    """"njw": unit-length embedding rows, k-means, K by silhouette; "fps-gmm": DESIGN §8.3 as written."""
 
 
 @dataclass
@@ -391,7 +395,7 @@ def _cpu() -> Config:
         # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
         analysis=AnalysisConfig(num_points=500, num_fields=16),
         match=MatchConfig(num_steps=2, neighbours=2),
-        segment=SegmentConfig(num_oversegments=30, num_similar=4),
+        segment=SegmentConfig(num_oversegments=30),
     )
 
 

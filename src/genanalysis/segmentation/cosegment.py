@@ -3,7 +3,9 @@
 Over-segments of every shape become the nodes of one graph (``block_affinity``:
 intra-shape affinities from the Stage II distance, inter-shape links from the
 Stage III correspondences); its spectral embedding is clustered into K parts, and
-each sample takes the part of its segment.
+each sample takes the part of its segment. Clustering ``"njw"`` (default: unit rows,
+k-means, K by silhouette) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
+mixture, K by the FPS radii).
 """
 
 from __future__ import annotations
@@ -20,9 +22,14 @@ from genanalysis.segmentation.spectral import (
     choose_num_parts,
     farthest_point_centres,
     fps_radii,
+    kmeans_parts,
+    normalize_rows,
+    silhouette_num_parts,
     soft_kmeans,
     spectral_embedding,
 )
+
+CLUSTERINGS = ("njw", "fps-gmm")
 
 
 class CoSegmentation(NamedTuple):
@@ -38,8 +45,8 @@ class CoSegmentation(NamedTuple):
     """(T, K) float64 soft assignment of every segment (rows: shapes' segments in order)."""
     embedding: np.ndarray
     """(T, e − 1) float64 scaled spectral embedding of the segments."""
-    fps_radii: np.ndarray
-    """Covering radii r_1.. of the farthest-point centres used to choose K."""
+    k_scores: np.ndarray
+    """What K was chosen by: silhouettes of K = 2.. ("njw") or FPS covering radii r_1.. ("fps-gmm")."""
     affinity: scipy.sparse.csr_matrix
     """(T, T) block affinity W."""
     offsets: np.ndarray
@@ -58,6 +65,8 @@ def cosegment(
     max_parts: int = 10,
     k: int = 10,
     seed: int = 0,
+    intra_links: str = "dense",
+    clustering: str = "njw",
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -75,18 +84,23 @@ def cosegment(
     max_parts : largest K considered when choosing automatically.
     k : neighbours of the kNN graph.
     seed : seed of the mixture fit.
+    intra_links : "dense" or "adjacent" intra-shape links (``block_affinity``).
+    clustering : "njw" or "fps-gmm" (module docstring).
 
     Returns
     -------
     CoSegmentation
     """
+    if clustering not in CLUSTERINGS:
+        raise ConfigError(f"clustering = {clustering!r}: choose one of {', '.join(CLUSTERINGS)}")
     if len(points) != len(distances):
         raise InputError("distances and points must list the same number of shapes")
     graphs = [knn_graph(p, k) for p in points]
     for s, (p, seg) in enumerate(zip(points, segments)):
         if np.asarray(p).shape[0] != np.asarray(seg).shape[0]:
             raise InputError(f"shape {s}: {np.asarray(p).shape[0]} points but {np.asarray(seg).shape[0]} segment ids")
-    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight)
+    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight,
+                           intra_links)
     T = int(block.offsets[-1])
     if num_parts is not None:
         K = int(num_parts)
@@ -98,17 +112,24 @@ def cosegment(
         labels = np.zeros(T, dtype=np.int64)
         return _result(1, labels, np.ones((T, 1)), np.zeros((T, 0)), np.zeros(0), block, segments)
     X = spectral_embedding(block.W, num_eigenvectors)
-    if num_parts is None:
-        centres, radii = fps_radii(X, min(int(max_parts), T))
-        K = choose_num_parts(radii)
+    if clustering == "njw":
+        Xn = normalize_rows(X)
+        scores = np.zeros(0)
+        if num_parts is None:
+            K, scores = silhouette_num_parts(Xn, max_parts, seed=seed)
+        clusters = kmeans_parts(Xn, K, seed=seed)
     else:
-        centres, radii = farthest_point_centres(X, K)
-    clusters = soft_kmeans(X, X[centres[:K]], seed=seed)
+        if num_parts is None:
+            centres, scores = fps_radii(X, min(int(max_parts), T))
+            K = choose_num_parts(scores)
+        else:
+            centres, scores = farthest_point_centres(X, K)
+        clusters = soft_kmeans(X, X[centres[:K]], seed=seed)
     K_used = int(clusters.labels.max()) + 1
-    return _result(K_used, clusters.labels, clusters.probabilities[:, :K_used], X, radii, block, segments)
+    return _result(K_used, clusters.labels, clusters.probabilities[:, :K_used], X, scores, block, segments)
 
 
-def _result(K, labels, prob, X, radii, block, segments) -> CoSegmentation:
+def _result(K, labels, prob, X, scores, block, segments) -> CoSegmentation:
     seg_labels = [labels[block.offsets[s]: block.offsets[s + 1]] for s in range(len(segments))]
     sample_labels = [sl[np.asarray(seg)] for sl, seg in zip(seg_labels, segments)]
     return CoSegmentation(
@@ -117,7 +138,7 @@ def _result(K, labels, prob, X, radii, block, segments) -> CoSegmentation:
         sample_labels=sample_labels,
         probabilities=prob,
         embedding=X,
-        fps_radii=radii,
+        k_scores=np.asarray(scores, np.float64),
         affinity=block.W,
         offsets=block.offsets,
     )

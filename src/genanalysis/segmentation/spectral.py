@@ -5,6 +5,12 @@ Laplacian L̄ = I − D^{-1/2} W D^{-1/2}, each scaled by sqrt(λ̄_2 / λ̄_l).
 soft (probabilistic, isotropic) k-means, i.e. a spherical Gaussian mixture, from
 farthest-point initial centres; the number of parts K maximises r_{K−1}/r_K, r_k
 the covering radius of the first k farthest-point centres.
+
+Default clustering (``clustering="njw"``, a departure from DESIGN §8.3): the rows of
+the embedding are scaled to unit length (Ng, Jordan & Weiss 2002) and clustered by
+k-means with k-means++ restarts; K is the one of best silhouette. On COSEG chairs
+the FPS-initialised mixture on the unnormalised rows put whole groups of similar
+shapes in one part (1.9 parts per 3-part chair); the normalised rows separate parts.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
+from sklearn.cluster import KMeans
+from sklearn.metrics import silhouette_score
 from sklearn.mixture import GaussianMixture
 
 from genanalysis.errors import ConfigError, InputError
@@ -164,3 +172,60 @@ def soft_kmeans(X: np.ndarray, initial_centres: np.ndarray, seed: int = 0) -> So
     order = np.concatenate([used, np.setdiff1d(np.arange(K), used)])
     labels = np.searchsorted(used, raw).astype(np.int64)
     return SoftClusters(labels=labels, probabilities=prob[:, order])
+
+
+def normalize_rows(X: np.ndarray) -> np.ndarray:
+    """(T, e) rows scaled to unit length (zero rows stay zero)."""
+    X = np.asarray(X, dtype=np.float64)
+    norm = np.linalg.norm(X, axis=1, keepdims=True)
+    return X / np.where(norm > 0, norm, 1.0)
+
+
+def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 10) -> SoftClusters:
+    """k-means (k-means++ starts, best of ``restarts``) with soft memberships.
+
+    The probabilities are the responsibilities of an isotropic Gaussian mixture with
+    equal weights at the k-means centres and the within-cluster variance.
+
+    Parameters
+    ----------
+    X : (T, e) float array;  num_parts : K in [1, T];  seed, restarts : int.
+
+    Returns
+    -------
+    SoftClusters
+    """
+    X = np.asarray(X, dtype=np.float64)
+    T, K = X.shape[0], int(num_parts)
+    if K < 1 or K > T:
+        raise ConfigError(f"num_parts = {num_parts} must lie in [1, {T}] (the number of segments)")
+    if K == 1:
+        return SoftClusters(np.zeros(T, dtype=np.int64), np.ones((T, 1)))
+    km = KMeans(n_clusters=K, n_init=restarts, random_state=seed).fit(X)
+    d2 = ((X[:, None, :] - km.cluster_centers_[None]) ** 2).sum(axis=2)
+    var = max(float(km.inertia_) / max(T * X.shape[1], 1), 1e-12)
+    logit = -(d2 - d2.min(axis=1, keepdims=True)) / (2.0 * var)
+    prob = np.exp(logit)
+    prob /= prob.sum(axis=1, keepdims=True)
+    used = np.unique(km.labels_)
+    order = np.concatenate([used, np.setdiff1d(np.arange(K), used)])
+    return SoftClusters(np.searchsorted(used, km.labels_).astype(np.int64), prob[:, order])
+
+
+def silhouette_num_parts(X: np.ndarray, max_parts: int, seed: int = 0) -> tuple[int, np.ndarray]:
+    """K in [2, max_parts] of largest mean silhouette of ``kmeans_parts``; 1 when fewer than 3 rows.
+
+    Returns
+    -------
+    K : int;  scores : (max_parts − 1,) float64 silhouette of K = 2.. (nan where undefined).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    top = min(int(max_parts), X.shape[0] - 1)
+    scores = np.full(max(top - 1, 0), np.nan)
+    for K in range(2, top + 1):
+        labels = kmeans_parts(X, K, seed=seed).labels
+        if np.unique(labels).size > 1:
+            scores[K - 2] = silhouette_score(X, labels)
+    if not np.isfinite(scores).any():
+        return 1, scores
+    return int(np.nanargmax(scores)) + 2, scores

@@ -69,6 +69,7 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     sc = cfg.segment
     return {"num_oversegments": sc.num_oversegments, "num_similar": sc.num_similar, "cross_weight": sc.cross_weight,
             "tangent_cue": sc.tangent_cue, "requested_parts": num_parts, "max_parts": sc.max_parts,
+            "intra_links": sc.intra_links, "clustering": sc.clustering,
             "k": cfg.analysis.k}
 
 
@@ -153,7 +154,8 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
                 correspondences[(index[a], index[b])] = Correspondence(nearest, np.asarray(mt["weight"], np.float64))
     result = cosegment(distances, segments, [a["points"] for a in analyses], correspondences,
                        num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
-                       max_parts=sc.max_parts, k=cfg.analysis.k)
+                       max_parts=sc.max_parts, k=cfg.analysis.k, intra_links=sc.intra_links,
+                       clustering=sc.clustering)
     failed: dict[str, str] = {}
     per_shape: dict[str, dict[str, int]] = {}
     for shape_id, a, labels in zip(ids, analyses, result.sample_labels):
@@ -167,7 +169,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
             tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
     summary = {"num_parts": int(result.num_parts), "ids": ids, "label_counts": per_shape,
                "matches_used": len(correspondences), "matches": match_names, "settings": settings, "failed": failed,
-               "fps_radii": np.asarray(result.fps_radii, np.float64).tolist()}
+               "k_scores": [None if not np.isfinite(v) else float(v) for v in result.k_scores]}
     atomic_write_json(ws.segmentation_summary, summary)
     return {"num_parts": int(result.num_parts), "ids": ids, "skipped": False, "failed": failed,
             "done": ids}
