@@ -226,8 +226,6 @@ class SegmentConfig:
     """False: the No-TanAnal ablation."""
     max_parts: int = 10
     """Largest number of parts considered when num_parts is None."""
-    intra_links: str = "dense"
-    """Links between one shape's segments: "dense" (every pair, DESIGN §8.2) or "adjacent" (touching ones)."""
     clustering: str = "njw"
     """"njw": unit-length embedding rows, k-means, K by silhouette; "fps-gmm": DESIGN §8.3 as written."""
 

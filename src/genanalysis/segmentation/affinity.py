@@ -92,7 +92,6 @@ def block_affinity(
     correspondences: Mapping[tuple[int, int], Correspondence],
     num_similar: int = 10,
     cross_weight: float = 2.0,
-    intra_links: str = "dense",
 ) -> BlockAffinity:
     """Assemble W for a collection of S shapes.
 
@@ -104,8 +103,6 @@ def block_affinity(
     correspondences : {(a, b): Correspondence} for ordered shape pairs; index into b's samples.
     num_similar : int, the most similar shapes linked per shape.
     cross_weight : float, λ.
-    intra_links : "dense" (every pair of a shape's segments, DESIGN §8.2) or "adjacent"
-        (only segments that touch on the sample graph).
 
     Returns
     -------
@@ -116,8 +113,6 @@ def block_affinity(
         raise InputError("distances, segments and graphs must list the same (non-zero) number of shapes")
     if num_similar < 0 or cross_weight < 0:
         raise ConfigError("num_similar and cross_weight must be >= 0")
-    if intra_links not in ("dense", "adjacent"):
-        raise ConfigError(f"intra_links = {intra_links!r}: choose dense or adjacent")
     sizes = []
     for s in range(S):
         seg = np.asarray(segments[s])
@@ -159,8 +154,6 @@ def block_affinity(
         if not sigma > 0:
             sigma = float(DO.max()) if DO.max() > 0 else 1.0
         block = np.exp(-(DO**2) / (2.0 * sigma**2))
-        if intra_links == "adjacent":
-            block *= adj
         np.fill_diagonal(block, 0.0)
         r, c = np.nonzero(block)
         rows.append(r + offsets[s]); cols.append(c + offsets[s]); vals.append(block[r, c])

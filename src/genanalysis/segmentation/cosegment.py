@@ -65,7 +65,6 @@ def cosegment(
     max_parts: int = 10,
     k: int = 10,
     seed: int = 0,
-    intra_links: str = "dense",
     clustering: str = "njw",
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
@@ -84,7 +83,6 @@ def cosegment(
     max_parts : largest K considered when choosing automatically.
     k : neighbours of the kNN graph.
     seed : seed of the mixture fit.
-    intra_links : "dense" or "adjacent" intra-shape links (``block_affinity``).
     clustering : "njw" or "fps-gmm" (module docstring).
 
     Returns
@@ -99,8 +97,7 @@ def cosegment(
     for s, (p, seg) in enumerate(zip(points, segments)):
         if np.asarray(p).shape[0] != np.asarray(seg).shape[0]:
             raise InputError(f"shape {s}: {np.asarray(p).shape[0]} points but {np.asarray(seg).shape[0]} segment ids")
-    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight,
-                           intra_links)
+    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight)
     T = int(block.offsets[-1])
     if num_parts is not None:
         K = int(num_parts)
