@@ -112,7 +112,7 @@ def run(S=8, n=800, m=60):
         res2 = cosegment(Ds, segs, pts, corr, num_similar=10, num_parts=2)
         acc, acc2 = accuracy(res, shapes), accuracy(res2, shapes)
         print(f"{cue:>10}: D {t_d:.2f} s/shape, oversegment {t_o:.2f} s/shape (purity {purity:.3f}), "
-              f"cosegment {t_c:.2f} s; auto K = {res.num_parts} (r = {np.round(res.fps_radii[:4], 3)}), "
+              f"cosegment {t_c:.2f} s; auto K = {res.num_parts} (K scores {np.round(res.k_scores[:4], 3)}), "
               f"accuracy min/mean {min(acc):.3f}/{np.mean(acc):.3f}; K = 2: {min(acc2):.3f}/{np.mean(acc2):.3f}")
 
 
