@@ -364,3 +364,53 @@ def test_read_keypoint_file_on_keypointnet_annotations(data_root):
     with pytest.raises(InputError, match="no annotation entry") as info:
         read_keypoint_file(path, "not_a_model")
     assert str(path) in str(info.value)
+
+
+def test_transfer_commands_on_a_fresh_coseg_workspace(data_root, tmp_path):
+    """COSEG (MeshCNN copy, per-edge labels): Stages I-III by the CLI, then the three transfer commands."""
+    from genanalysis.io import load, scan
+
+    src = data_root / "coseg" / "meshcnn" / "coseg_chairs"
+    data = tmp_path / "coseg_chairs"
+    meshes = sorted((src / "train").glob("*.obj"))[:3]
+    for m in meshes:
+        (data / "train").mkdir(parents=True, exist_ok=True)
+        (data / "train" / m.name).symlink_to(m)
+    for folder in ("seg", "sseg"):
+        (data / folder).symlink_to(src / folder)
+    root = tmp_path / "ws"
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"preset": "tiny", "match": {"max_residual": 1.0}, "analysis": {"max_components": 20}}))
+    assert main(["prepare", str(data), "--workspace", str(root), "--config", str(cfg)]) == 0
+    for cmd in ("train", "fit", "reconstruct", "analyze", "match"):
+        assert main([cmd, "--workspace", str(root)]) == 0, cmd
+    ws = Workspace(root)
+    records = {r["id"]: r for r in ws.read_shapes()}
+    ids = sorted(records)
+    entries = {e.id: e for e in scan(data).entries}
+    # the source's ground truth, per face (the reader converts MeshCNN's edge labels)
+    labels = tmp_path / "labels"
+    labels.mkdir()
+    truth = np.asarray(load(entries[ids[0]]).labels, np.int64)
+    (labels / f"{ids[0]}.txt").write_text("".join(f"{v}\n" for v in truth))
+    assert main(["transfer-labels", "--workspace", str(root), "--source", ids[0], "--labels", str(labels)]) == 0
+    for t in ids[1:]:
+        out = np.array(ws.transfer_labels(t).read_text().split(), dtype=np.int64)
+        assert out.shape == (records[t]["num_faces"],)
+        assert set(out.tolist()) <= set(truth[truth >= 0].tolist())
+    # keypoints at the source's highest and lowest vertices; a per-vertex attribute
+    rec = records[ids[0]]
+    raw = read_input_shape(rec).points / rec["scale"] + np.asarray(rec["center"])
+    kp = tmp_path / "kp.json"
+    kp.write_text(json.dumps({"keypoints": [{"name": "top", "xyz": raw[np.argmax(raw[:, 1])].tolist()},
+                                            {"name": "bottom", "xyz": raw[np.argmin(raw[:, 1])].tolist()}]}))
+    assert main(["transfer-keypoints", "--workspace", str(root), "--source", ids[0], "--keypoints", str(kp)]) == 0
+    height = tmp_path / "height.npy"
+    np.save(height, raw[:, 1])
+    assert main(["transfer-attribute", "--workspace", str(root), "--source", ids[0], "--values", str(height)]) == 0
+    for t in ids[1:]:
+        out = json.loads(ws.transfer_keypoints(t).read_text())["keypoints"]
+        assert [k["name"] for k in out] == ["top", "bottom"] and out[0]["xyz"][1] > out[1]["xyz"][1]
+        vals = np.load(ws.transfer_attribute("height", t))
+        assert vals.shape == (len(read_input_shape(records[t]).points),)
+        assert raw[:, 1].min() - 1e-9 <= vals.min() and vals.max() <= raw[:, 1].max() + 1e-9
