@@ -291,6 +291,26 @@ def test_segment_given_parts_and_no_tanal(ws, tmp_path):
     assert all(first not in p.split(":") for p in redo["skipped"])
 
 
+def test_matches_made_for_a_transfer_do_not_change_the_segmentation(ws, tmp_path):
+    from genanalysis.matching.stage import match_purpose
+    from genanalysis.transfer.stage import ensure_matches
+
+    cws = _copy(ws, tmp_path)
+    a, b = match_stage(cws, _cfg())["pairs"][0].split(":")
+    cws.match(a, b).unlink()
+    before = segment_stage(cws, _cfg())
+    assert before["skipped"] is False
+    assert f"{a}__{b}" not in json.loads(cws.segmentation_summary.read_text())["matches"]
+    assert ensure_matches(cws, _cfg(), [(a, b)]) == {}
+    assert match_purpose(cws.match(a, b)) == "transfer"
+    assert segment_stage(cws, _cfg())["skipped"] is True  # the transfer's match is not a Stage IV link
+    # Stage III adopts it as one of its pairs without recomputing it; then Stage IV uses it
+    report = match_stage(cws, _cfg())
+    assert f"{a}:{b}" in report["skipped"] and match_purpose(cws.match(a, b)) == "match"
+    assert segment_stage(cws, _cfg())["skipped"] is False
+    assert f"{a}__{b}" in json.loads(cws.segmentation_summary.read_text())["matches"]
+
+
 # ------------------------------------------------------------------ evaluation
 def test_true_matches_identity_and_exact_labels(ws, tmp_path):
     records = ws.read_shapes()

@@ -145,6 +145,15 @@ def _stored_residual(path: Path) -> float | None:
         return None
 
 
+def match_purpose(path: Path) -> str:
+    """``"match"`` (Stage III's pairs, used by Stage IV) or ``"transfer"`` (made only to carry data)."""
+    try:
+        with np.load(path) as data:
+            return str(data["purpose"]) if "purpose" in data.files else "match"
+    except (OSError, ValueError):
+        return "match"
+
+
 def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]:
     path = ws.require(ws.match(source, target), f"match {source} -> {target}", "genanalysis match")
     try:
@@ -155,10 +164,13 @@ def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]
 
 
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,
-                shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
+                shard: tuple[int, int] = (0, 1), force: bool = False, purpose: str = "match") -> dict[str, Any]:
     """Write WS/matches/<src>__<tgt>.npz for ``pairs`` (default: latent-space neighbours of analysed shapes).
 
     A pair is redone when its file is missing or older than either shape's analysis, or with ``force``.
+    ``purpose`` is stored in the file: Stage IV links only ``"match"`` pairs, so the pairs a
+    transfer command or protocol adds (``"transfer"``) do not change the segmentation; a
+    Stage III run adopts an up-to-date ``"transfer"`` file of one of its pairs.
 
     Returns
     -------
@@ -187,6 +199,11 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}, "pairs": [f"{a}:{b}" for a, b in pairs],
                               "max_residual": None}
     pending = [p for p in todo if force or _stale(ws, *p)]
+    if purpose == "match":
+        for a, b in todo:
+            if (a, b) not in pending and match_purpose(ws.match(a, b)) != "match":
+                arrays = read_match(ws, a, b)
+                atomic_save_npz(ws.match(a, b), **(arrays | {"purpose": np.array("match")}))
     report["skipped"] = [f"{a}:{b}" for a, b in todo if (a, b) not in pending]
     residuals = [_stored_residual(ws.match(a, b)) for a, b in todo if (a, b) not in pending]
     residuals = [r for r in residuals if r is not None]
@@ -204,7 +221,7 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
                     cache[i] = read_analysis(ws, i)
             za = torch.from_numpy(read_latent(ws, a)).to(device)
             zb = torch.from_numpy(read_latent(ws, b)).to(device)
-            arrays = match_pair(model.decoder, za, zb, cache[a], cache[b], cfg, path)
+            arrays = match_pair(model.decoder, za, zb, cache[a], cache[b], cfg, path) | {"purpose": np.array(purpose)}
         except GenAnalysisError as err:
             message = f"{path}: {err.problem}" if err.path is None else str(err)
             report["failed"][name] = message

@@ -91,7 +91,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     ConfigError when ``num_parts`` exceeds what the collection allows (nothing is written).
     """
     from genanalysis.analysis.stage import read_analysis
-    from genanalysis.matching.stage import read_match
+    from genanalysis.matching.stage import match_purpose, read_match
     from genanalysis.segmentation.affinity import Correspondence
     from genanalysis.segmentation.cosegment import cosegment
     from genanalysis.segmentation.overseg import oversegment
@@ -104,7 +104,10 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     if not ids:
         raise WorkspaceError("no analysed shapes to segment (run `genanalysis analyze` first)", ws.analysis_dir)
     settings = _settings(cfg, num_parts)
-    match_names = sorted(f"{a}__{b}" for a in ids for b in ids if a != b and ws.match(a, b).exists())
+    # Stage III's pairs only: matches made for a transfer (purpose "transfer") do not link shapes here
+    linked = [(a, b) for a in ids for b in ids
+              if a != b and ws.match(a, b).exists() and match_purpose(ws.match(a, b)) == "match"]
+    match_names = sorted(f"{a}__{b}" for a, b in linked)
     previous = read_json(ws.segmentation_summary) if ws.segmentation_summary.exists() else {}
     if not force and previous and _up_to_date(ws, previous, ids, settings, match_names):
         return {"num_parts": previous["num_parts"], "ids": ids, "skipped": True,
@@ -142,15 +145,13 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         segments.append(seg)
     index = {i: s for s, i in enumerate(ids)}
     correspondences = {}
-    for a in ids:
-        for b in ids:
-            if a != b and ws.match(a, b).exists():
-                mt = read_match(ws, a, b)
-                nearest = np.asarray(mt["nearest"], np.int64)
-                if nearest.shape != (counts[index[a]],) or (nearest.size and nearest.max() >= counts[index[b]]):
-                    tqdm.write(f"genanalysis: ignored {ws.match(a, b)}: it does not fit the current analyses")
-                    continue
-                correspondences[(index[a], index[b])] = Correspondence(nearest, np.asarray(mt["weight"], np.float64))
+    for a, b in linked:
+        mt = read_match(ws, a, b)
+        nearest = np.asarray(mt["nearest"], np.int64)
+        if nearest.shape != (counts[index[a]],) or (nearest.size and nearest.max() >= counts[index[b]]):
+            tqdm.write(f"genanalysis: ignored {ws.match(a, b)}: it does not fit the current analyses")
+            continue
+        correspondences[(index[a], index[b])] = Correspondence(nearest, np.asarray(mt["weight"], np.float64))
     result = cosegment(distances, segments, [a["points"] for a in analyses], correspondences,
                        num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
                        max_parts=sc.max_parts, k=cfg.analysis.k, clustering=sc.clustering)

@@ -106,7 +106,7 @@ def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> 
         return failed
     from genanalysis.matching.stage import match_stage
 
-    report = match_stage(ws, cfg, pairs=missing)
+    report = match_stage(ws, cfg, pairs=missing, purpose="transfer")
     for a, b in missing:
         if not ws.match(a, b).exists():
             failed[(a, b)] = report["failed"].get(f"{a}:{b}", f"{ws.match(a, b)}: match {a} -> {b} failed")
