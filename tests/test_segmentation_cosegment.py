@@ -245,3 +245,50 @@ def test_bad_inputs(collection):
         cosegment(Ds, holes, pts, corr)
     with pytest.raises(InputError, match="shape 2"):
         cosegment(Ds, segs, [pts[0], pts[1], pts[2][:10]], corr)
+
+
+def _two_part_chain(S=12, m=8, link=0.3, seed=0):
+    """S shapes of m segments in 2 parts (strong intra-part, weak inter-part links), each linked
+    part-to-part to the next shape only: a chain, whose slowest functions are per-shape constants."""
+    rng = np.random.default_rng(seed)
+    T = S * m
+    W = np.zeros((T, T))
+    part = np.tile(np.repeat([0, 1], m // 2), S)
+    for s in range(S):
+        o = s * m
+        blk = np.where(part[o:o + m, None] == part[None, o:o + m], 1.0, 0.05) * rng.uniform(0.8, 1.2, (m, m))
+        W[o:o + m, o:o + m] = 0.5 * (blk + blk.T)
+        if s + 1 < S:
+            chain = link * (part[o:o + m, None] == part[None, o + m:o + 2 * m])
+            W[o:o + m, o + m:o + 2 * m] = chain
+            W[o + m:o + 2 * m, o:o + m] = chain.T
+    np.fill_diagonal(W, 0.0)
+    return W, np.arange(0, T + 1, m), part
+
+
+def test_embedding_orthogonal_to_shapes_separates_parts_not_shapes():
+    W, offsets, part = _two_part_chain()
+    plain = spectral_embedding(W, 2)[:, 0]
+    proj = spectral_embedding(W, 2, groups=offsets)[:, 0]
+    shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    # the plain u_2 varies along the chain of shapes; the projected one splits the two parts
+    assert abs(np.corrcoef(plain, shape)[0, 1]) > 0.9
+    assert abs(np.corrcoef(proj, part)[0, 1]) > 0.99
+    # orthogonal to every per-shape constant in the D^{1/2} inner product
+    d = W.sum(axis=1)
+    for s in range(len(offsets) - 1):
+        rows = slice(offsets[s], offsets[s + 1])
+        assert abs(np.sum(np.sqrt(d[rows]) * proj[rows])) < 1e-8 * np.linalg.norm(proj)
+
+
+def test_projected_embedding_lanczos_matches_dense():
+    W, offsets, _ = _two_part_chain(S=30, m=8, seed=1)
+    dense = spectral_embedding(W, 5, groups=offsets)
+    lanczos = spectral_embedding(scipy.sparse.csr_matrix(W), 5, groups=offsets, dense_limit=10)
+    assert dense.shape == lanczos.shape == (240, 4)
+    # eigenvectors up to sign (distinct eigenvalues here)
+    for j in range(4):
+        c = abs(np.dot(dense[:, j], lanczos[:, j])) / (np.linalg.norm(dense[:, j]) * np.linalg.norm(lanczos[:, j]))
+        assert c > 1 - 1e-6, (j, c)
+    with pytest.raises(InputError, match="groups must be increasing offsets"):
+        spectral_embedding(W, 5, groups=np.array([0, 5, 5, 240]))

@@ -125,14 +125,24 @@ def test_transfer_labels_command(ws, tmp_path):
 def test_transfer_labels_to_itself_gives_the_source_labels(ws, tmp_path):
     ids = [r["id"] for r in ws.read_shapes()]
     cws = _copy(ws, tmp_path)
-    labels = _exported(cws, tmp_path)
+    labels = tmp_path / "labels"  # the chair's exact part labels, one per face
+    labels.mkdir()
+    truth = read_input_shape(cws.read_shapes()[0]).labels
+    (labels / f"{ids[0]}.txt").write_text("".join(f"{v}\n" for v in truth))
     cfg = _tcfg()
     cfg.transfer.k = 1
     transfer_labels(cws, cfg, ids[0], labels, targets=[ids[0]])
     got = np.array(cws.transfer_labels(ids[0]).read_text().split(), dtype=np.int64)
     want = np.loadtxt(labels / f"{ids[0]}.txt", dtype=np.int64)
-    # faces -> samples (closest face) -> faces (centroid's nearest sample) loses only a few boundary faces
-    assert np.mean(got == want) > 0.9
+    # with k = 1 the identity gives exactly faces -> samples (closest face) -> faces (nearest sample)
+    from genanalysis.analysis.stage import read_analysis
+    from genanalysis.segmentation.stage import input_labels
+    from genanalysis.transfer.stage import source_sample_labels
+
+    shape = read_input_shape(cws.read_shapes()[0])
+    samples = read_analysis(cws, ids[0])["points"]
+    np.testing.assert_array_equal(got, input_labels(shape, samples, source_sample_labels(cws, ids[0], shape, want)))
+    assert np.mean(got == want) > 0.8  # 200 samples: a band of faces at each part boundary changes
     cfg.transfer.k = 10
     transfer_labels(cws, cfg, ids[0], labels, targets=[ids[0]])
     got = np.array(cws.transfer_labels(ids[0]).read_text().split(), dtype=np.int64)

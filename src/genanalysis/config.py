@@ -228,6 +228,8 @@ class SegmentConfig:
     """Largest number of parts considered when num_parts is None."""
     clustering: str = "njw"
     """"njw": unit-length embedding rows, k-means, K by silhouette; "fps-gmm": DESIGN §8.3 as written."""
+    project_shapes: bool = True
+    """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
 
 
 @dataclass
@@ -392,7 +394,7 @@ def _cpu() -> Config:
         # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays well inside 15 min
         # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
         analysis=AnalysisConfig(num_points=500, num_fields=16),
-        match=MatchConfig(num_steps=2, neighbours=2),
+        match=MatchConfig(num_steps=2, neighbours=5),
         segment=SegmentConfig(num_oversegments=30),
     )
 

@@ -3,7 +3,10 @@
 Over-segments of every shape become the nodes of one graph (``block_affinity``:
 intra-shape affinities from the Stage II distance, inter-shape links from the
 Stage III correspondences); its spectral embedding is clustered into K parts, and
-each sample takes the part of its segment. Clustering ``"njw"`` (default: unit rows,
+each sample takes the part of its segment. The embedding is by default taken
+orthogonal to the functions constant on one shape (a departure from DESIGN §8.3:
+with each shape linked to a few near ones its smallest eigenvectors otherwise
+separate groups of shapes). Clustering ``"njw"`` (default: unit rows,
 k-means, K by silhouette) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
 mixture, K by the FPS radii).
 """
@@ -66,6 +69,7 @@ def cosegment(
     k: int = 10,
     seed: int = 0,
     clustering: str = "njw",
+    project_shapes: bool = True,
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -84,6 +88,8 @@ def cosegment(
     k : neighbours of the kNN graph.
     seed : seed of the mixture fit.
     clustering : "njw" or "fps-gmm" (module docstring).
+    project_shapes : embed orthogonally to the per-shape constant functions
+        (``spectral_embedding(groups=...)``); ignored when no shape has 2 segments.
 
     Returns
     -------
@@ -108,7 +114,8 @@ def cosegment(
     if T < 2:
         labels = np.zeros(T, dtype=np.int64)
         return _result(1, labels, np.ones((T, 1)), np.zeros((T, 0)), np.zeros(0), block, segments)
-    X = spectral_embedding(block.W, num_eigenvectors)
+    groups = block.offsets if project_shapes and T > len(segments) else None
+    X = spectral_embedding(block.W, num_eigenvectors, groups=groups)
     if clustering == "njw":
         Xn = normalize_rows(X)
         scores = np.zeros(0)

@@ -37,8 +37,16 @@ class SoftClusters(NamedTuple):
     """(T, K) float64, rows sum to 1 (columns in the renumbered order, unused ones last)."""
 
 
-def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: int = 10, floor: float = 1e-9) -> np.ndarray:
+def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: int = 10, floor: float = 1e-9,
+                       groups: np.ndarray | None = None, dense_limit: int = 3000) -> np.ndarray:
     """Scaled eigenvectors u_2..u_e of the normalised Laplacian of W.
+
+    With ``groups`` (row offsets of the shapes' segments), the eigenvectors are taken
+    orthogonal to every function constant on one shape (the vectors D^{1/2} 1_s, which
+    hold the trivial u_1): what is left varies inside shapes, i.e. between their parts.
+    Without it, a collection whose shapes are linked to few others (a chain or tree of
+    near shapes) has its smallest eigenvectors nearly constant per shape, and the parts
+    found are groups of shapes.
 
     Parameters
     ----------
@@ -46,10 +54,12 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
     num_eigenvectors : e; rows get e − 1 coordinates (fewer when T < e).
     floor : eigenvalues are clipped below at ``floor`` for the scaling (disconnected
         graphs have several zero eigenvalues).
+    groups : (S + 1,) int offsets, optional; shape s owns rows groups[s]:groups[s+1].
+    dense_limit : up to this many rows a dense eigensolver, above it Lanczos (``eigsh``).
 
     Returns
     -------
-    (T, min(e, T) − 1) float64 embedding.
+    (T, min(e, T) − 1) float64 embedding (with groups: min(e − 1, T − S) columns).
     """
     T = W.shape[0]
     if W.shape != (T, T) or T < 2:
@@ -62,15 +72,53 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
     e = min(int(num_eigenvectors), T)
     if e < 2:
         raise ConfigError(f"num_eigenvectors = {num_eigenvectors} must be >= 2")
-    if T <= 3000 or e >= T - 1:
-        lam, U = scipy.linalg.eigh(np.eye(T) - A.toarray(), subset_by_index=(0, e - 1))
+    if groups is None:
+        lam, U = _top_eigenvectors(A, e, T <= dense_limit or e >= T - 1)
+        lam = np.maximum(1.0 - lam, floor)
+        return U[:, 1:] * np.sqrt(lam[1] / lam[1:])[None, :]
+    offsets = np.asarray(groups, dtype=np.int64)
+    if offsets.ndim != 1 or offsets[0] != 0 or offsets[-1] != T or np.any(np.diff(offsets) < 1):
+        raise InputError(f"groups must be increasing offsets from 0 to {T} with no empty group")
+    S = len(offsets) - 1
+    e = min(e - 1, T - S)
+    if e < 1:
+        raise InputError(f"{S} groups leave no direction to embed {T} rows in")
+    # Q: orthonormal columns D^{1/2} 1_s (disjoint supports); B = P A P − 2 Q Qᵀ, P = I − Q Qᵀ,
+    # has A's spectrum on the complement of span Q and −2 on span Q, so its top e are the wanted ones
+    rows = np.arange(T)
+    q = np.sqrt(np.maximum(deg, 0.0))
+    owner = np.repeat(np.arange(S), np.diff(offsets))
+    norms = np.sqrt(np.bincount(owner, weights=q**2, minlength=S))
+    Q = scipy.sparse.csr_matrix((q / np.where(norms > 0, norms, 1.0)[owner], (rows, owner)), shape=(T, S))
+    if T <= dense_limit or e >= T - S - 1:
+        Qd = Q.toarray()
+        P = np.eye(T) - Qd @ Qd.T
+        B = P @ A.toarray() @ P - 2.0 * Qd @ Qd.T
+        lam, U = _top_eigenvectors(0.5 * (B + B.T), e, True)
+    else:
+        def project(x):
+            return x - Q @ (Q.T @ x)
+
+        def matvec(x):
+            x = np.asarray(x).reshape(T, -1)
+            return (project(A @ project(x)) - 2.0 * (Q @ (Q.T @ x))).reshape(np.shape(x))
+        op = scipy.sparse.linalg.LinearOperator((T, T), matvec=matvec, matmat=matvec, dtype=np.float64)
+        lam, U = _top_eigenvectors(op, e, False)
+    lam = np.maximum(1.0 - lam, floor)
+    return U * np.sqrt(lam[0] / lam)[None, :]
+
+
+def _top_eigenvectors(A, e: int, dense: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The e largest eigenpairs of symmetric A, largest first: (e,), (T, e)."""
+    T = A.shape[0]
+    if dense:
+        M = A.toarray() if scipy.sparse.issparse(A) else np.asarray(A)
+        mu, U = scipy.linalg.eigh(M, subset_by_index=(T - e, T - 1))
     else:
         v0 = np.random.default_rng(0).random(T)  # deterministic start vector
         mu, U = scipy.sparse.linalg.eigsh(A, k=e, which="LA", tol=1e-8, v0=v0)
-        order = np.argsort(-mu)
-        lam, U = 1.0 - mu[order], U[:, order]
-    lam = np.maximum(lam, floor)
-    return U[:, 1:] * np.sqrt(lam[1] / lam[1:])[None, :]
+    order = np.argsort(-mu)
+    return mu[order], U[:, order]
 
 
 def fps_radii(X: np.ndarray, max_centres: int) -> tuple[np.ndarray, np.ndarray]:

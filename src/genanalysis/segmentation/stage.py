@@ -69,7 +69,7 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     sc = cfg.segment
     return {"num_oversegments": sc.num_oversegments, "num_similar": sc.num_similar, "cross_weight": sc.cross_weight,
             "tangent_cue": sc.tangent_cue, "requested_parts": num_parts, "max_parts": sc.max_parts,
-            "clustering": sc.clustering, "k": cfg.analysis.k}
+            "clustering": sc.clustering, "project_shapes": sc.project_shapes, "k": cfg.analysis.k}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
@@ -154,7 +154,8 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         correspondences[(index[a], index[b])] = Correspondence(nearest, np.asarray(mt["weight"], np.float64))
     result = cosegment(distances, segments, [a["points"] for a in analyses], correspondences,
                        num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
-                       max_parts=sc.max_parts, k=cfg.analysis.k, clustering=sc.clustering)
+                       max_parts=sc.max_parts, k=cfg.analysis.k, clustering=sc.clustering,
+                       project_shapes=sc.project_shapes)
     failed: dict[str, str] = {}
     per_shape: dict[str, dict[str, int]] = {}
     for shape_id, a, labels in zip(ids, analyses, result.sample_labels):
