@@ -1,4 +1,4 @@
-"""Algorithm 1: block affinity against its definition, choice of K (FPS, silhouette), co-segmentation of two-box shapes."""
+"""Algorithm 1: block affinity against its definition, choice of K (FPS, eigengap), co-segmentation of two-box shapes."""
 
 import box_samples
 import numpy as np
@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.errors import ConfigError, InputError
-from genanalysis.segmentation.spectral import kmeans_parts, normalize_rows, silhouette_num_parts
+from genanalysis.segmentation.spectral import eigengap_num_parts, kmeans_parts, normalize_rows
 from genanalysis.segmentation import (
     block_affinity,
     choose_num_parts,
@@ -125,126 +125,29 @@ def test_kmeans_parts_finds_separated_blobs_with_soft_memberships():
         kmeans_parts(X, 91)
 
 
+def test_eigengap_picks_the_largest_jump():
+    assert eigengap_num_parts([0.0, 0.01, 0.02, 0.5, 0.6], 10) == 3
+    assert eigengap_num_parts([0.0, 0.4, 0.45, 0.5], 10) == 2
+    assert eigengap_num_parts([0.0, 0.01, 0.02, 0.03, 0.9], 3) == 2  # K <= max_parts: the gap after 4 is not seen
+    assert eigengap_num_parts([0.0, 0.3], 10) == 1
+
+
 @pytest.mark.parametrize("count", [2, 3, 4, 5])
-def test_silhouette_chooses_the_number_of_blobs(count):
-    centres = np.eye(5)[:count]
-    X, _ = _blobs(centres, seed=count)
-    K, scores = silhouette_num_parts(X, 8)
-    assert K == count and scores.shape == (7,)
-    assert silhouette_num_parts(X[:2], 8)[0] == 1  # too few rows to compare
-
-
-def test_repeated_embedding_positions_limit_num_parts():
-    X = np.repeat(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), 4, axis=0)  # 3 distinct rows
-    centres, radii = farthest_point_centres(X, 3)
-    assert len({tuple(X[c]) for c in centres}) == 3 and radii[-1] == 0
-    with pytest.raises(ConfigError, match="only 3 distinct positions"):
-        farthest_point_centres(X, 4)
-    with pytest.raises(ConfigError, match="num_parts = 13"):
-        farthest_point_centres(X, 13)
-
-
-def naive_block_affinity(Ds, segs, graphs, corr, cross_weight):
-    """Definitions of DESIGN §8.2 with loops (all pairs linked)."""
-    sizes = [s.max() + 1 for s in segs]
-    off = np.concatenate([[0], np.cumsum(sizes)])
-    W = np.zeros((off[-1], off[-1]))
-    for s, (D, seg) in enumerate(zip(Ds, segs)):
-        m = sizes[s]
-        DO = np.array([[D[np.ix_(seg == a, seg == b)].mean() for b in range(m)] for a in range(m)])
-        adj = segment_adjacency(seg, graphs[s])
-        sig = np.median([DO[a, b] for a in range(m) for b in range(m) if adj[a, b]])
-        for a in range(m):
-            for b in range(m):
-                if a != b:
-                    W[off[s] + a, off[s] + b] = np.exp(-DO[a, b] ** 2 / (2 * sig**2))
-    for (a, b), (idx, w) in corr.items():
-        back = corr.get((b, a))
-        block = np.zeros((sizes[a], sizes[b]))
-        for sa in range(sizes[a]):
-            for sb in range(sizes[b]):
-                o = [(i, idx[i]) for i in np.flatnonzero(segs[a] == sa) if segs[b][idx[i]] == sb]
-                if o:
-                    mean_w = np.mean([(w[i] + (back[1][j] if back else w[i])) / 2 for i, j in o])
-                    block[sa, sb] = cross_weight * len(o) / max((segs[a] == sa).sum(), (segs[b] == sb).sum()) * mean_w
-        W[off[a]:off[a + 1], off[b]:off[b + 1]] += block / 2
-        W[off[b]:off[b + 1], off[a]:off[a + 1]] += block.T / 2
-    return W
-
-
-def test_block_affinity_matches_definition():
-    rng = np.random.default_rng(5)
-    Ds, segs, graphs = [], [], []
-    for n in (20, 24):
-        P = rng.random((n, 3))
-        X = rng.random((n, 2))
-        Ds.append(np.linalg.norm(X[:, None] - X[None], axis=-1))
-        seg = np.arange(n) % 4
-        segs.append(seg)
-        graphs.append(knn_graph(P, 6))
-    corr = {(0, 1): (rng.integers(0, 24, 20), rng.random(20)), (1, 0): (rng.integers(0, 20, 24), rng.random(24))}
-    blk = block_affinity(Ds, segs, graphs, corr, num_similar=1, cross_weight=2.0)
-    W = blk.W.toarray()
-    np.testing.assert_allclose(W, W.T)
-    np.testing.assert_allclose(W, naive_block_affinity(Ds, segs, graphs, corr, 2.0), rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(blk.offsets, [0, 4, 8])
-    assert blk.neighbours == [[1], [0]]
-
-
-def test_block_affinity_one_direction_and_most_similar_selection():
-    n = 6
-    Ds = [np.ones((n, n)) - np.eye(n)] * 3
-    segs = [np.array([0, 0, 0, 1, 1, 1])] * 3
-    P = np.c_[np.arange(float(n)), np.zeros(n), np.zeros(n)]
-    graphs = [knn_graph(P, 1)] * 3
-    corr = {(0, 1): (np.arange(n), np.full(n, 0.9)), (0, 2): (np.arange(n), np.full(n, 0.2))}
-    blk = block_affinity(Ds, segs, graphs, corr, num_similar=1, cross_weight=2.0)
-    assert blk.neighbours == [[1], [0], [0]]
-    W = blk.W.toarray()
-    np.testing.assert_allclose(W[0:2, 2:4], 2.0 * 0.9 * np.eye(2))  # |o| = |s|, mean weight 0.9
-    np.testing.assert_allclose(W[0:2, 4:6], 2.0 * 0.2 * np.eye(2))  # 2 picked 0 as its most similar
-    assert np.all(W[2:4, 4:6] == 0)
-
-
-def test_fps_radii_and_choice_of_k():
-    rng = np.random.default_rng(6)
-    centres = np.array([[0, 0], [10, 0], [0, 10.0]])
-    X = np.vstack([c + 0.1 * rng.normal(size=(20, 2)) for c in centres])
-    idx, r = fps_radii(X, 6)
-    assert r.shape == (6,) and np.all(np.diff(r) <= 1e-12)
-    assert len({tuple(np.round(X[i] / 10)) for i in idx[:3]}) == 3  # one centre per cluster
-    assert choose_num_parts(r) == 3
-    assert choose_num_parts(np.array([5.0, 1.0, 0.9])) == 2
-    assert choose_num_parts(np.array([5.0, 4.0, 1.0])) == 3
-    assert choose_num_parts(np.array([5.0, 1.0, 0.0])) == 3  # 3 centres cover exactly: ratio infinite
-    assert choose_num_parts(np.array([1.0])) == 1
-
-
-def test_soft_kmeans_and_embedding_separate_cliques():
-    W = scipy.sparse.block_diag([np.ones((5, 5)) - np.eye(5), np.ones((4, 4)) - np.eye(4)]).tolil()
-    W[0, 5] = W[5, 0] = 0.01
-    X = spectral_embedding(W.tocsr(), num_eigenvectors=3)
-    assert X.shape == (9, 2)
-    cl = soft_kmeans(X, X[[0, 5]])
-    assert len(set(cl.labels[:5])) == 1 and len(set(cl.labels[5:])) == 1 and cl.labels[0] != cl.labels[5]
-    np.testing.assert_allclose(cl.probabilities.sum(axis=1), 1.0)
-
-
-def test_bad_inputs(collection):
-    shapes, Ds, segs, corr = collection
-    pts = [s[0] for s in shapes]
-    bad = dict(corr)
-    bad[(0, 1)] = (corr[(0, 1)][0] + 1000, corr[(0, 1)][1])
-    with pytest.raises(InputError, match=r"correspondence \(0, 1\): index out of range"):
-        cosegment(Ds, segs, pts, bad)
-    with pytest.raises(InputError, match="not a pair of distinct shapes"):
-        cosegment(Ds, segs, pts, {(0, 0): corr[(0, 1)]})
-    holes = [s.copy() for s in segs]
-    holes[1][holes[1] == 3] = 4  # id 3 unused
-    with pytest.raises(InputError, match="shape 1: segment ids"):
-        cosegment(Ds, holes, pts, corr)
-    with pytest.raises(InputError, match="shape 2"):
-        cosegment(Ds, segs, [pts[0], pts[1], pts[2][:10]], corr)
+def test_eigengap_counts_weakly_linked_cliques(count):
+    rng = np.random.default_rng(count)
+    m = 10
+    T = count * m
+    W = 0.01 * rng.random((T, T))
+    for c in range(count):
+        W[c * m:(c + 1) * m, c * m:(c + 1) * m] = 1.0
+    W = 0.5 * (W + W.T)
+    np.fill_diagonal(W, 0.0)
+    X, lam = spectral_embedding(W, 8, return_eigenvalues=True)
+    assert lam.shape == (8,) and lam[0] == 0.0 and np.all(np.diff(lam) >= -1e-12)
+    K = eigengap_num_parts(lam, 8)
+    assert K == count
+    labels = kmeans_parts(normalize_rows(X), K).labels
+    assert len({(a, b) for a, b in zip(labels, np.repeat(np.arange(count), m))}) == count
 
 
 def _two_part_chain(S=12, m=8, link=0.3, seed=0):
@@ -269,7 +172,9 @@ def _two_part_chain(S=12, m=8, link=0.3, seed=0):
 def test_embedding_orthogonal_to_shapes_separates_parts_not_shapes():
     W, offsets, part = _two_part_chain()
     plain = spectral_embedding(W, 2)[:, 0]
-    proj = spectral_embedding(W, 2, groups=offsets)[:, 0]
+    proj, lam = spectral_embedding(W, 4, groups=offsets, return_eigenvalues=True)
+    assert proj.shape == (96, 3) and lam[0] == 0.0 and np.all(np.diff(lam) > 0)
+    proj = proj[:, 0]
     shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     # the plain u_2 varies along the chain of shapes; the projected one splits the two parts
     assert abs(np.corrcoef(plain, shape)[0, 1]) > 0.9

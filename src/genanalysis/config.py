@@ -227,7 +227,7 @@ class SegmentConfig:
     max_parts: int = 10
     """Largest number of parts considered when num_parts is None."""
     clustering: str = "njw"
-    """"njw": unit-length embedding rows, k-means, K by silhouette; "fps-gmm": DESIGN §8.3 as written."""
+    """"njw": unit-length embedding rows, k-means, K by the eigengap; "fps-gmm": DESIGN §8.3 as written."""
     project_shapes: bool = True
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
 

@@ -7,7 +7,7 @@ each sample takes the part of its segment. The embedding is by default taken
 orthogonal to the functions constant on one shape (a departure from DESIGN §8.3:
 with each shape linked to a few near ones its smallest eigenvectors otherwise
 separate groups of shapes). Clustering ``"njw"`` (default: unit rows,
-k-means, K by silhouette) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
+k-means, K by the eigengap) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
 mixture, K by the FPS radii).
 """
 
@@ -27,7 +27,7 @@ from genanalysis.segmentation.spectral import (
     fps_radii,
     kmeans_parts,
     normalize_rows,
-    silhouette_num_parts,
+    eigengap_num_parts,
     soft_kmeans,
     spectral_embedding,
 )
@@ -49,7 +49,7 @@ class CoSegmentation(NamedTuple):
     embedding: np.ndarray
     """(T, e − 1) float64 scaled spectral embedding of the segments."""
     k_scores: np.ndarray
-    """What K was chosen by: silhouettes of K = 2.. ("njw") or FPS covering radii r_1.. ("fps-gmm")."""
+    """What K was chosen by: Laplacian eigenvalues λ_1 = 0, λ_2.. ("njw", eigengap) or FPS radii r_1.. ("fps-gmm")."""
     affinity: scipy.sparse.csr_matrix
     """(T, T) block affinity W."""
     offsets: np.ndarray
@@ -115,13 +115,12 @@ def cosegment(
         labels = np.zeros(T, dtype=np.int64)
         return _result(1, labels, np.ones((T, 1)), np.zeros((T, 0)), np.zeros(0), block, segments)
     groups = block.offsets if project_shapes and T > len(segments) else None
-    X = spectral_embedding(block.W, num_eigenvectors, groups=groups)
+    X, lam = spectral_embedding(block.W, num_eigenvectors, groups=groups, return_eigenvalues=True)
     if clustering == "njw":
-        Xn = normalize_rows(X)
-        scores = np.zeros(0)
+        scores = lam
         if num_parts is None:
-            K, scores = silhouette_num_parts(Xn, max_parts, seed=seed)
-        clusters = kmeans_parts(Xn, K, seed=seed)
+            K = eigengap_num_parts(lam, max_parts)
+        clusters = kmeans_parts(normalize_rows(X), K, seed=seed)
     else:
         if num_parts is None:
             centres, scores = fps_radii(X, min(int(max_parts), T))

@@ -8,7 +8,7 @@ the covering radius of the first k farthest-point centres.
 
 Default clustering (``clustering="njw"``, a departure from DESIGN §8.3): the rows of
 the embedding are scaled to unit length (Ng, Jordan & Weiss 2002) and clustered by
-k-means with k-means++ restarts; K is the one of best silhouette. On COSEG chairs
+k-means with k-means++ restarts; K is where the spectrum jumps most (eigengap). On COSEG chairs
 the FPS-initialised mixture on the unnormalised rows put whole groups of similar
 shapes in one part (1.9 parts per 3-part chair); the normalised rows separate parts.
 """
@@ -22,7 +22,6 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 from sklearn.cluster import KMeans
-from sklearn.metrics import silhouette_score
 from sklearn.mixture import GaussianMixture
 
 from genanalysis.errors import ConfigError, InputError
@@ -38,7 +37,8 @@ class SoftClusters(NamedTuple):
 
 
 def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: int = 10, floor: float = 1e-9,
-                       groups: np.ndarray | None = None, dense_limit: int = 3000) -> np.ndarray:
+                       groups: np.ndarray | None = None, dense_limit: int = 3000,
+                       return_eigenvalues: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Scaled eigenvectors u_2..u_e of the normalised Laplacian of W.
 
     With ``groups`` (row offsets of the shapes' segments), the eigenvectors are taken
@@ -56,10 +56,13 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
         graphs have several zero eigenvalues).
     groups : (S + 1,) int offsets, optional; shape s owns rows groups[s]:groups[s+1].
     dense_limit : up to this many rows a dense eigensolver, above it Lanczos (``eigsh``).
+    return_eigenvalues : also return the Laplacian eigenvalues, ascending, starting with the
+        trivial 0 of u_1 (with groups: 0 followed by those of the returned columns).
 
     Returns
     -------
-    (T, min(e, T) − 1) float64 embedding (with groups: min(e − 1, T − S) columns).
+    (T, min(e, T) − 1) float64 embedding (with groups: min(e − 1, T − S) columns)
+    [, eigenvalues (columns + 1,) float64].
     """
     T = W.shape[0]
     if W.shape != (T, T) or T < 2:
@@ -74,8 +77,10 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
         raise ConfigError(f"num_eigenvectors = {num_eigenvectors} must be >= 2")
     if groups is None:
         lam, U = _top_eigenvectors(A, e, T <= dense_limit or e >= T - 1)
-        lam = np.maximum(1.0 - lam, floor)
-        return U[:, 1:] * np.sqrt(lam[1] / lam[1:])[None, :]
+        lam = 1.0 - lam
+        scaled = np.maximum(lam, floor)
+        X = U[:, 1:] * np.sqrt(scaled[1] / scaled[1:])[None, :]
+        return (X, np.concatenate([[0.0], np.maximum(lam[1:], 0.0)])) if return_eigenvalues else X
     offsets = np.asarray(groups, dtype=np.int64)
     if offsets.ndim != 1 or offsets[0] != 0 or offsets[-1] != T or np.any(np.diff(offsets) < 1):
         raise InputError(f"groups must be increasing offsets from 0 to {T} with no empty group")
@@ -104,8 +109,10 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
             return (project(A @ project(x)) - 2.0 * (Q @ (Q.T @ x))).reshape(np.shape(x))
         op = scipy.sparse.linalg.LinearOperator((T, T), matvec=matvec, matmat=matvec, dtype=np.float64)
         lam, U = _top_eigenvectors(op, e, False)
-    lam = np.maximum(1.0 - lam, floor)
-    return U * np.sqrt(lam[0] / lam)[None, :]
+    lam = 1.0 - lam
+    scaled = np.maximum(lam, floor)
+    X = U * np.sqrt(scaled[0] / scaled)[None, :]
+    return (X, np.concatenate([[0.0], np.maximum(lam, 0.0)])) if return_eigenvalues else X
 
 
 def _top_eigenvectors(A, e: int, dense: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -260,20 +267,21 @@ def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 1
     return SoftClusters(np.searchsorted(used, km.labels_).astype(np.int64), prob[:, order])
 
 
-def silhouette_num_parts(X: np.ndarray, max_parts: int, seed: int = 0) -> tuple[int, np.ndarray]:
-    """K in [2, max_parts] of largest mean silhouette of ``kmeans_parts``; 1 when fewer than 3 rows.
+def eigengap_num_parts(eigenvalues: np.ndarray, max_parts: int) -> int:
+    """K in [2, max_parts] after which the Laplacian spectrum jumps most: argmax_K λ_{K+1} − λ_K.
+
+    Parameters
+    ----------
+    eigenvalues : ascending Laplacian eigenvalues λ_1 = 0, λ_2, ... (``spectral_embedding``).
+    max_parts : largest K (clipped to len − 1).
 
     Returns
     -------
-    K : int;  scores : (max_parts − 1,) float64 silhouette of K = 2.. (nan where undefined).
+    int K (1 when fewer than 3 eigenvalues are given).
     """
-    X = np.asarray(X, dtype=np.float64)
-    top = min(int(max_parts), X.shape[0] - 1)
-    scores = np.full(max(top - 1, 0), np.nan)
-    for K in range(2, top + 1):
-        labels = kmeans_parts(X, K, seed=seed).labels
-        if np.unique(labels).size > 1:
-            scores[K - 2] = silhouette_score(X, labels)
-    if not np.isfinite(scores).any():
-        return 1, scores
-    return int(np.nanargmax(scores)) + 2, scores
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    top = min(int(max_parts), lam.size - 1)
+    if top < 2:
+        return 1
+    gaps = lam[2:top + 1] - lam[1:top]  # gaps[K - 2] = λ_{K+1} − λ_K, K = 2..top
+    return int(np.argmax(gaps)) + 2
