@@ -1,6 +1,7 @@
 """COSEG (MeshCNN's copy: chairs, vases, aliens): co-segmentation and 5-shot label transfer.
 
     python bench/coseg.py --out /tmp/bench_coseg --preset cpu [--data ../shared/data/coseg/meshcnn]
+    python bench/coseg.py --out /tmp/bench_coseg --sets coseg_vases --set segment.num_parts=4   # K fixed
     python bench/coseg.py --out /tmp/bench_coseg_tiny --preset tiny --limit 3     # quick check
 
 One generator per set, trained on its official train meshes (codes of the test meshes
@@ -11,7 +12,9 @@ and variant (full, NR, No-TanAnal):
 - label-transfer-pdc: 5 labelled sources (a greedy part cover), labels carried to every
   other mesh through the matches, per-shape mIoU over present parts; ``frame-nn``, the
   non-learned baseline, votes from the sources' faces in the common normalised frame.
-``--limit N`` keeps the first N meshes of each set (train first, then test). Resumable.
+``--limit N`` keeps the first N meshes of each set (train first, then test). Resumable: a
+rerun with another ``segment.*`` setting redoes only Stage IV and the evaluation (the
+ground-truth part counts are 3 for chairs, 4 for vases and aliens).
 """
 
 from __future__ import annotations
