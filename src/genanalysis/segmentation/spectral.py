@@ -6,11 +6,12 @@ soft (probabilistic, isotropic) k-means, i.e. a spherical Gaussian mixture, from
 farthest-point initial centres; the number of parts K maximises r_{K−1}/r_K, r_k
 the covering radius of the first k farthest-point centres.
 
-Default clustering (``clustering="njw"``, a departure from DESIGN §8.3): the rows of
-the embedding are scaled to unit length (Ng, Jordan & Weiss 2002) and clustered by
-k-means with k-means++ restarts; K is where the spectrum jumps most (eigengap). On COSEG chairs
-the FPS-initialised mixture on the unnormalised rows put whole groups of similar
-shapes in one part (1.9 parts per 3-part chair); the normalised rows separate parts.
+Default clustering (``clustering="njw"`` in ``cosegment``, a departure from DESIGN
+§8.3): the embedding is taken orthogonal to the per-shape constant functions
+(``spectral_embedding(groups=...)``), its rows are scaled to unit length (Ng, Jordan &
+Weiss 2002) and clustered by k-means with k-means++ restarts; K is where the spectrum
+jumps most (eigengap). On COSEG chairs §8.3 as written returned groups of similar
+shapes as parts (1.0-1.25 parts per 3-part chair at K = 3, README).
 """
 
 from __future__ import annotations
