@@ -14,7 +14,9 @@ spectral embedding of a collection-sized (700 shapes x 60 segments) sparse affin
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse
@@ -23,63 +25,18 @@ from scipy.spatial import cKDTree
 from genanalysis.analysis import affine_fit_distance, normal_angle_distance
 from genanalysis.segmentation import cosegment, oversegment, spectral_embedding
 
-
-def box_surface(lo, hi, n, rng):
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    ext = hi - lo
-    areas = np.array([ext[1] * ext[2], ext[0] * ext[2], ext[0] * ext[1]]).repeat(2)
-    face = rng.choice(6, n, p=areas / areas.sum())
-    p = lo + rng.random((n, 3)) * ext
-    axis, side = face // 2, face % 2
-    p[np.arange(n), axis] = np.where(side == 1, hi[axis], lo[axis])
-    N = np.zeros((n, 3))
-    N[np.arange(n), axis] = np.where(side == 1, 1.0, -1.0)
-    return p, N
-
-
-def two_box_shape(n, width, height, rng):
-    boxes = [([-width, -0.15, -0.5], [width, 0.15, 0.5]), ([-0.8 * width, 0.05, 0.1], [0.8 * width, height, 0.4])]
-    out = [[], [], [], []]
-    for k, (lo, hi) in enumerate(boxes):
-        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        p, N = box_surface(lo, hi, 2 * n, rng)
-        olo, ohi = (np.asarray(b, float) for b in boxes[1 - k])
-        keep = ~np.all((p > olo) & (p < ohi), axis=1)
-        for lst, val in zip(out, (p[keep], N[keep], np.full(keep.sum(), k), (p[keep] - lo) / (hi - lo))):
-            lst.append(val)
-    P, N, L, C = (np.concatenate(a) for a in out)
-    sel = rng.choice(len(P), n, replace=False)
-    return P[sel], N[sel], L[sel], C[sel]
-
-
-def skew(c):
-    return np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import box_samples  # noqa: E402  (the two-box shapes the Stage IV tests use)
 
 
 def collection(S, n, seed=0):
     rng = np.random.default_rng(seed)
     shapes = []
     for s in range(S):
-        P, N, L, C = two_box_shape(n, 0.5 + 0.3 * rng.random(), 0.8 + 0.6 * rng.random(), rng)
-        U = np.zeros((10, n, 3))
-        for li in range(10):
-            for k in range(2):
-                A = 0.3 * rng.normal() * np.eye(3) + skew(rng.normal(size=3)) + 0.1 * rng.normal(size=(3, 3))
-                U[li, L == k] = P[L == k] @ A.T + rng.normal(size=3)
-        nb = cKDTree(P).query(P, 11)[1][:, 1:]
-        nb = np.where(np.einsum("nkc,nc->nk", N[nb], N) > 0.5, nb, -1)
-        shapes.append((P, N, L, C, U, nb))
-    corr = {}
-    for a in range(S):
-        for b in range(S):
-            if a != b:
-                La, Ca, Lb, Cb = shapes[a][2], shapes[a][3], shapes[b][2], shapes[b][3]
-                idx = np.zeros(n, dtype=np.int64)
-                for k in range(2):
-                    tb = np.flatnonzero(Lb == k)
-                    idx[La == k] = tb[cKDTree(Cb[tb]).query(Ca[La == k])[1]]
-                corr[(a, b)] = (idx, np.ones(n))
-    return shapes, corr
+        P, N, L, C = box_samples.two_box_shape(n, 0.5 + 0.3 * rng.random(), 0.8 + 0.6 * rng.random(), rng)
+        U = box_samples.part_affine_fields(P, L, 10, rng)
+        shapes.append((P, N, L, C, U, box_samples.filtered_neighbours(P, N)))
+    return shapes, box_samples.part_correspondences([sh[2] for sh in shapes], [sh[3] for sh in shapes])
 
 
 def accuracy(res, shapes):

@@ -1,6 +1,7 @@
-"""Synthetic surface samples of boxes, shared by the Stage II and Stage IV tests."""
+"""Synthetic surface samples of boxes, shared by the Stage II and Stage IV tests and bench/segmentation.py."""
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 def box_surface(lo, hi, n, rng):
@@ -30,3 +31,57 @@ def slab_and_plate(n, rng):
     P, L = np.concatenate(pts), np.concatenate(lab)
     sel = rng.choice(len(P), n, replace=False)
     return P[sel], L[sel]
+
+
+def two_box_shape(n, width, height, rng):
+    """Slab + upright plate set into it: samples, normals, part label, part-local coordinates."""
+    boxes = [([-width, -0.15, -0.5], [width, 0.15, 0.5]), ([-0.8 * width, 0.05, 0.1], [0.8 * width, height, 0.4])]
+    pts, nor, lab, loc = [], [], [], []
+    for k, (lo, hi) in enumerate(boxes):
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        p, N = box_surface(lo, hi, 2 * n, rng)
+        olo, ohi = (np.asarray(b, float) for b in boxes[1 - k])
+        keep = ~np.all((p > olo) & (p < ohi), axis=1)
+        pts.append(p[keep]); nor.append(N[keep]); lab.append(np.full(keep.sum(), k))
+        loc.append((p[keep] - lo) / (hi - lo))
+    P, N, L, C = (np.concatenate(a) for a in (pts, nor, lab, loc))
+    sel = rng.choice(len(P), n, replace=False)
+    return P[sel], N[sel], L[sel], C[sel]
+
+
+def skew(c):
+    return np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+
+
+def part_affine_fields(P, L, num_fields, rng):
+    """(num_fields, n, 3) fields, each a random near-rigid affine map per part (labels 0 / 1)."""
+    U = np.zeros((num_fields, len(P), 3))
+    for li in range(num_fields):
+        for k in range(2):
+            A = 0.3 * rng.normal() * np.eye(3) + skew(rng.normal(size=3)) + 0.1 * rng.normal(size=(3, 3))
+            U[li, L == k] = P[L == k] @ A.T + rng.normal(size=3)
+    return U
+
+
+def filtered_neighbours(P, N, k=10):
+    """k nearest neighbours of each sample, -1 where the normals differ by more than 60° (DESIGN §5.1)."""
+    nb = cKDTree(P).query(P, k + 1)[1][:, 1:]
+    return np.where(np.einsum("nkc,nc->nk", N[nb], N) > 0.5, nb, -1)
+
+
+def part_correspondences(labels, local):
+    """Perfect matches between every ordered pair of two-box shapes: same part, nearest part-local coordinates.
+
+    labels, local : per shape, (n,) part labels and (n, 3) part-local coordinates.
+    Returns {(a, b): (index into b's samples (n_a,), weights (n_a,) = 1)}.
+    """
+    corr = {}
+    for a, (La, Ca) in enumerate(zip(labels, local)):
+        for b, (Lb, Cb) in enumerate(zip(labels, local)):
+            if a != b:
+                idx = np.zeros(len(La), dtype=np.int64)
+                for k in range(2):
+                    tb = np.flatnonzero(Lb == k)
+                    idx[La == k] = tb[cKDTree(Cb[tb]).query(Ca[La == k])[1]]
+                corr[(a, b)] = (idx, np.ones(len(La)))
+    return corr

@@ -4,7 +4,6 @@ import box_samples
 import numpy as np
 import pytest
 import scipy.sparse
-from scipy.spatial import cKDTree
 
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.errors import ConfigError, InputError
@@ -23,26 +22,6 @@ from genanalysis.segmentation import (
 )
 
 
-def two_box_shape(n, width, height, rng):
-    """Slab + upright plate set into it: samples, normals, part label, part-local coordinates."""
-    boxes = [([-width, -0.15, -0.5], [width, 0.15, 0.5]), ([-0.8 * width, 0.05, 0.1], [0.8 * width, height, 0.4])]
-    pts, nor, lab, loc = [], [], [], []
-    for k, (lo, hi) in enumerate(boxes):
-        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        p, N = box_samples.box_surface(lo, hi, 2 * n, rng)
-        olo, ohi = (np.asarray(b, float) for b in boxes[1 - k])
-        keep = ~np.all((p > olo) & (p < ohi), axis=1)
-        pts.append(p[keep]); nor.append(N[keep]); lab.append(np.full(keep.sum(), k))
-        loc.append((p[keep] - lo) / (hi - lo))
-    P, N, L, C = (np.concatenate(a) for a in (pts, nor, lab, loc))
-    sel = rng.choice(len(P), n, replace=False)
-    return P[sel], N[sel], L[sel], C[sel]
-
-
-def skew(c):
-    return np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-
-
 @pytest.fixture(scope="module")
 def collection():
     """3 two-box shapes, Stage II distances from per-part affine fields, perfect correspondences."""
@@ -50,26 +29,11 @@ def collection():
     n, l, m = 300, 5, 30
     shapes, Ds, segs = [], [], []
     for s in range(3):
-        P, N, L, C = two_box_shape(n, 0.6 + 0.1 * s, 1.0 + 0.3 * s, rng)
-        U = np.zeros((l, n, 3))
-        for li in range(l):
-            for k in range(2):
-                A = 0.3 * rng.normal() * np.eye(3) + skew(rng.normal(size=3)) + 0.1 * rng.normal(size=(3, 3))
-                U[li, L == k] = P[L == k] @ A.T + rng.normal(size=3)
-        nb = cKDTree(P).query(P, 11)[1][:, 1:]
-        nb = np.where(np.einsum("nkc,nc->nk", N[nb], N) > 0.5, nb, -1)  # DESIGN §5.1 normal filter
-        D = affine_fit_distance(P, U, np.linspace(1, 3, l), nb)
+        P, N, L, C = box_samples.two_box_shape(n, 0.6 + 0.1 * s, 1.0 + 0.3 * s, rng)
+        U = box_samples.part_affine_fields(P, L, l, rng)
+        D = affine_fit_distance(P, U, np.linspace(1, 3, l), box_samples.filtered_neighbours(P, N))
         shapes.append((P, L, C)); Ds.append(D); segs.append(oversegment(D, P, m))
-    corr = {}
-    for a in range(3):
-        for b in range(3):
-            if a != b:
-                (_, La, Ca), (_, Lb, Cb) = shapes[a], shapes[b]
-                idx = np.zeros(n, dtype=np.int64)
-                for k in range(2):
-                    tb = np.flatnonzero(Lb == k)
-                    idx[La == k] = tb[cKDTree(Cb[tb]).query(Ca[La == k])[1]]
-                corr[(a, b)] = (idx, np.ones(n))
+    corr = box_samples.part_correspondences([L for _, L, _ in shapes], [C for _, _, C in shapes])
     return shapes, Ds, segs, corr
 
 
