@@ -79,6 +79,14 @@ def _pick_sources(cfg: Config, labels: dict[str, np.ndarray]) -> list[str]:
         return choose_sources(labels, len(labels))[:n]
 
 
+def _category_means(cfg: Config, per_category: dict[str, dict], rows: list[dict]) -> dict[str, float]:
+    """``mean`` and ``baseline``: the categories' mIoU and frame-nn mIoU averaged; appends the table's mean row."""
+    mean = float(np.mean([c["miou"] for c in per_category.values()]))
+    baseline = float(np.mean([c["baseline"] for c in per_category.values()]))
+    rows.append({"category": "mean", "preset": cfg.preset, "mIoU": mean, "frame-nn": baseline})
+    return {"mean": mean, "baseline": baseline}
+
+
 def _frame_vote(cfg: Config, src_pts: list[np.ndarray], src_labels: list[np.ndarray], query: np.ndarray) -> np.ndarray:
     from genanalysis.transfer.carry import carry_labels
 
@@ -139,10 +147,7 @@ def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[
     if not per_category:
         raise WorkspaceError("no category has a source and a target with labels and analyses for label-transfer-pdc "
                              f"({next(iter(failed.values()), 'no labelled shape')})", ws.analysis_dir)
-    mean = float(np.mean([c["miou"] for c in per_category.values()]))
-    baseline = float(np.mean([c["baseline"] for c in per_category.values()]))
-    rows.append({"category": "mean", "preset": cfg.preset, "mIoU": mean, "frame-nn": baseline})
-    return {"protocol": "label-transfer-pdc", "mean": mean, "baseline": baseline, "per_category": per_category,
+    return {"protocol": "label-transfer-pdc", **_category_means(cfg, per_category, rows), "per_category": per_category,
             "per_shape": per_shape, "failed": failed, "rows": rows, "k": cfg.transfer.k, "tau": cfg.transfer.tau}
 
 
@@ -288,8 +293,5 @@ def region_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any
     if not per_category:
         raise WorkspaceError("no pair of analysed objects with regions could be evaluated for region-transfer-bsrc "
                              f"({next(iter(failed.values()), 'no shape with regions')})", ws.analysis_dir)
-    mean = float(np.mean([c["miou"] for c in per_category.values()]))
-    baseline = float(np.mean([c["baseline"] for c in per_category.values()]))
-    rows.append({"category": "mean", "preset": cfg.preset, "mIoU": mean, "frame-nn": baseline})
-    return {"protocol": "region-transfer-bsrc", "mean": mean, "baseline": baseline, "per_category": per_category,
-            "per_pair": per_pair, "failed": failed, "rows": rows}
+    return {"protocol": "region-transfer-bsrc", **_category_means(cfg, per_category, rows),
+            "per_category": per_category, "per_pair": per_pair, "failed": failed, "rows": rows}
