@@ -23,11 +23,11 @@ from genanalysis.segmentation.affinity import Correspondence, block_affinity
 from genanalysis.segmentation.graph import knn_graph
 from genanalysis.segmentation.spectral import (
     choose_num_parts,
+    eigengap_num_parts,
     farthest_point_centres,
     fps_radii,
     kmeans_parts,
     normalize_rows,
-    eigengap_num_parts,
     soft_kmeans,
     spectral_embedding,
 )

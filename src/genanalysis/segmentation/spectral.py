@@ -91,24 +91,22 @@ def spectral_embedding(W: scipy.sparse.spmatrix | np.ndarray, num_eigenvectors: 
         raise InputError(f"{S} groups leave no direction to embed {T} rows in")
     # Q: orthonormal columns D^{1/2} 1_s (disjoint supports); B = P A P − 2 Q Qᵀ, P = I − Q Qᵀ,
     # has A's spectrum on the complement of span Q and −2 on span Q, so its top e are the wanted ones
-    rows = np.arange(T)
     q = np.sqrt(np.maximum(deg, 0.0))
     owner = np.repeat(np.arange(S), np.diff(offsets))
     norms = np.sqrt(np.bincount(owner, weights=q**2, minlength=S))
-    Q = scipy.sparse.csr_matrix((q / np.where(norms > 0, norms, 1.0)[owner], (rows, owner)), shape=(T, S))
+    Q = scipy.sparse.csr_matrix((q / np.where(norms > 0, norms, 1.0)[owner], (np.arange(T), owner)), shape=(T, S))
+
+    def apply_B(x):
+        x = np.asarray(x).reshape(T, -1)
+        ax = A @ (x - Q @ (Q.T @ x))
+        return (ax - Q @ (Q.T @ ax) - 2.0 * (Q @ (Q.T @ x))).reshape(T, -1)
+
     if T <= dense_limit or e >= T - S - 1:
-        Qd = Q.toarray()
-        P = np.eye(T) - Qd @ Qd.T
-        B = P @ A.toarray() @ P - 2.0 * Qd @ Qd.T
+        B = apply_B(np.eye(T))
         lam, U = _top_eigenvectors(0.5 * (B + B.T), e, True)
     else:
-        def project(x):
-            return x - Q @ (Q.T @ x)
-
-        def matvec(x):
-            x = np.asarray(x).reshape(T, -1)
-            return (project(A @ project(x)) - 2.0 * (Q @ (Q.T @ x))).reshape(np.shape(x))
-        op = scipy.sparse.linalg.LinearOperator((T, T), matvec=matvec, matmat=matvec, dtype=np.float64)
+        op = scipy.sparse.linalg.LinearOperator((T, T), matvec=lambda x: apply_B(x).ravel(), matmat=apply_B,
+                                                dtype=np.float64)
         lam, U = _top_eigenvectors(op, e, False)
     lam = 1.0 - lam
     scaled = np.maximum(lam, floor)

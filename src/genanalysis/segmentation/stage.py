@@ -169,7 +169,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
             tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
     summary = {"num_parts": int(result.num_parts), "ids": ids, "label_counts": per_shape,
                "matches_used": len(correspondences), "matches": match_names, "settings": settings, "failed": failed,
-               "k_scores": [None if not np.isfinite(v) else float(v) for v in result.k_scores]}
+               "k_scores": result.k_scores.tolist()}
     atomic_write_json(ws.segmentation_summary, summary)
     return {"num_parts": int(result.num_parts), "ids": ids, "skipped": False, "failed": failed,
             "done": ids}
