@@ -163,7 +163,12 @@ def test_keypoints_lie_on_the_surface_and_correspond(shapes, family):
         pts = np.array(list(s.keypoints.values()))
         diag = np.linalg.norm(s.vertices.max(0) - s.vertices.min(0))
         dist = _distance(pts, s.vertices, s.faces)
-        assert dist.max() < 3e-3 * diag, dict(zip(s.keypoints, dist))
+        # Keypoints are snapped onto the tessellated primitive, so they lie on the mesh to
+        # rounding whatever the mesh library's vertex placement; the one stated exception is
+        # the dome lamp's rim, where the box cut's polygon lies inside the sphere's
+        # tessellation by up to its sagitta (1.6e-3 of the diagonal at 24 segments).
+        tol = np.array([2e-3 if s.keypoint_keys[n] == "lampshade_dome" else 1e-12 for n in s.keypoints]) * diag
+        assert (dist < tol).all(), dict(zip(s.keypoints, dist))
     assert len(seen) >= len(names) // 2
     # the ground-truth map takes a keypoint of A to the keypoint of the same name on B
     a = shapes[family][0]

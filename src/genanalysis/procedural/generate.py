@@ -10,7 +10,7 @@ import numpy as np
 from genanalysis.errors import InputError
 from genanalysis.procedural.assemble import assemble
 from genanalysis.procedural.families import FAMILIES, FAMILY_NAMES
-from genanalysis.procedural.parts import to_world
+from genanalysis.procedural.parts import snap_to_primitive, to_world
 
 
 @dataclass(frozen=True)
@@ -155,7 +155,9 @@ def generate(family: str, seed: int, index: int, segments: int = 24) -> Procedur
         instances.append(PartInstance(part.key, label_of[part.label], matrix, part.primitive, float(part.taper),
                                       part.op))
     by_key = {inst.key: inst for inst in instances}
-    keypoints = {kp.name: to_world(by_key[kp.key].matrix, by_key[kp.key].taper, [kp.local])[0]
+    # keypoints are given on the ideal primitive: snap them onto its tessellation first
+    keypoints = {kp.name: to_world(by_key[kp.key].matrix, by_key[kp.key].taper,
+                                   snap_to_primitive(by_key[kp.key].primitive, segments, kp.local))[0]
                  for kp in draft.keypoints}
     labels = np.array([inst.label for inst in instances], dtype=np.int64)
     return ProceduralShape(family=family, seed=int(seed), index=int(index), vertices=vertices, faces=mesh.faces,

@@ -25,8 +25,10 @@ Primitives (local frame):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
+import igl
 import manifold3d
 import numpy as np
 
@@ -212,3 +214,26 @@ def canonical_manifold(primitive: str, taper: float, segments: int) -> manifold3
     # revolve's segment count is for the swept half turn; it sweeps the half y >= 0.
     ring = manifold3d.Manifold.revolve(section, max(8, segments * 2 // 3), 180.0)
     return ring.transform(np.array([[0.0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 1, 0]]))  # -> half x >= 0
+
+
+@lru_cache(maxsize=64)
+def _canonical_mesh(primitive: str, segments: int) -> tuple[np.ndarray, np.ndarray]:
+    mesh = canonical_manifold(primitive, 1.0, segments).to_mesh64()
+    return (np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3].copy(),
+            np.asarray(mesh.tri_verts, dtype=np.int64).copy())
+
+
+def snap_to_primitive(primitive: str, segments: int, u: np.ndarray) -> np.ndarray:
+    """Part-local points ``u`` (n, 3) -> the nearest points (n, 3) of the *tessellated*
+    untapered canonical primitive with ``segments`` circular segments.
+
+    A point given on the ideal primitive (a keypoint at 30 degrees round a torus) lies
+    off the polygonal surface by up to the chord's sagitta, an amount that depends on
+    where the mesh library puts its vertices; snapped, it lies on the faces that the
+    assembled mesh is made of (exactly for untapered parts, and on the edges and
+    vertices of tapered ones), and the same ``u`` still means the same point on every
+    shape of a family.
+    """
+    vertices, faces = _canonical_mesh(primitive, int(segments))
+    _, _, closest = igl.point_mesh_squared_distance(np.atleast_2d(np.asarray(u, dtype=np.float64)), vertices, faces)
+    return np.asarray(closest, dtype=np.float64).reshape(-1, 3)
