@@ -1,0 +1,42 @@
+"""The co-segmentation ladder of a finished workspace (vote mIoU x 100 per input element).
+
+    python bench/ladder.py WS [--parts K] [--set segment.num_oversegments=60 ...]
+
+Rungs (``genanalysis.evaluation.ladder``): samples (true part per analysis sample,
+mapped back to the input), over-segments (majority true part per segment), Stage IV on
+oracle / frame-nn / Stage III matches at K (default: the true part count), the product's
+own labels, the same three at automatic K, and the trivial baseline (k-means of the
+input elements' positions in the normalised frame, K parts). Each rung should be at
+most the one above it; the gaps say where quality is lost. ``--set`` changes Stage IV
+settings for this table only (the workspace is not written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import _realbench as rb
+
+from genanalysis.evaluation.ladder import ladder
+from genanalysis.pipeline import apply_overrides
+from genanalysis.workspace import Workspace
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("workspace")
+    p.add_argument("--parts", type=int, default=None, help="K of the fixed-K rungs (default: the true count)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    args = p.parse_args()
+    ws = Workspace(args.workspace)
+    cfg = apply_overrides(ws.read_config(), args.set)
+    t = time.perf_counter()
+    rows = ladder(ws, cfg, args.parts)
+    table = [{k: (100 * v if isinstance(v, float) else v) for k, v in row.items()} for row in rows]
+    rb.print_table(f"Ladder of {args.workspace} (vote mIoU x 100, per input element; {time.perf_counter() - t:.0f} s)",
+                   table)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,233 @@
+"""The co-segmentation ladder: how much of the true part structure each step of Stage IV keeps.
+
+Each rung is a labelling of the analysis samples (or of the input elements), scored per
+input element with the majority-vote mapping (``coseg_vote``). From the top:
+
+- ``samples``: every sample given the true part of the input element it lies on
+  (:func:`sample_truth`), mapped back to the input; the loss of the sample-to-input map.
+- ``over-segments``: every over-segment given its samples' majority true part
+  (:func:`segment_majority`); what the over-segmentation allows.
+- ``oracle``: Stage IV on part-consistent matches (:func:`oracle_correspondence`, each
+  sample to the nearest target sample of the same true part); what the clustering allows.
+- ``frame-nn``: Stage IV on nearest-sample matches in the normalised frame.
+- ``ours``: Stage IV on Stage III's matches.
+- ``trivial``: k-means of every input element's position in the normalised frame
+  (:func:`kmeans_baseline`), no learning at all.
+
+Monotone rungs (samples >= over-segments >= oracle >= ours) say where quality is lost.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import igl
+import numpy as np
+from scipy.spatial import cKDTree
+from sklearn.cluster import KMeans
+
+from genanalysis.analysis.stage import read_analysis
+from genanalysis.config import Config
+from genanalysis.errors import InputError
+from genanalysis.evaluation.coseg import category_mean, coseg_vote
+from genanalysis.matching.stage import match_purpose, read_match
+from genanalysis.segmentation.affinity import Correspondence
+from genanalysis.segmentation.cosegment import cosegment
+from genanalysis.segmentation.overseg import oversegment
+from genanalysis.segmentation.stage import input_labels, read_input_shape, shape_distance
+from genanalysis.workspace import Workspace, read_json
+
+
+def sample_truth(samples: np.ndarray, element_points: np.ndarray, element_labels: np.ndarray,
+                 vertices: np.ndarray | None = None, faces: np.ndarray | None = None) -> np.ndarray:
+    """True part of each sample: that of the nearest labelled input element.
+
+    Parameters
+    ----------
+    samples : (n, 3) analysis samples, normalised frame.
+    element_points : (E, 3) input points, or face centroids of a mesh (same frame).
+    element_labels : (E,) int, -1 = unlabelled (never chosen).
+    vertices, faces : the input mesh; when given, the nearest labelled *face* (point-to-triangle
+        distance) decides instead of the nearest centroid.
+
+    Returns
+    -------
+    (n,) int64.
+    """
+    labels = np.asarray(element_labels, np.int64)
+    keep = np.flatnonzero(labels >= 0)
+    if keep.size == 0:
+        raise InputError("no labelled element to take the true parts from")
+    X = np.asarray(samples, np.float64)
+    if faces is not None and len(faces):
+        F = np.ascontiguousarray(np.asarray(faces, np.int64)[keep])
+        _, face, _ = igl.point_mesh_squared_distance(X, np.asarray(vertices, np.float64), F)
+        return labels[keep[np.asarray(face, np.int64)]]
+    _, idx = cKDTree(np.asarray(element_points, np.float64)[keep]).query(X)
+    return labels[keep[idx]]
+
+
+def segment_majority(segments: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Each sample takes the most frequent label of its segment (ties: the smaller label).
+
+    segments : (n,) int segment ids; labels : (n,) int >= 0. Returns (n,) int64.
+    """
+    seg = np.asarray(segments, np.int64)
+    lab = np.asarray(labels, np.int64)
+    if seg.shape != lab.shape:
+        raise InputError(f"{seg.size} segment ids but {lab.size} labels")
+    if lab.size and lab.min() < 0:
+        raise InputError("labels must be >= 0")
+    counts = np.zeros((seg.max() + 1, lab.max() + 1), np.int64)
+    np.add.at(counts, (seg, lab), 1)
+    return counts.argmax(axis=1)[seg]
+
+
+def oracle_correspondence(points_a: np.ndarray, labels_a: np.ndarray, points_b: np.ndarray,
+                          labels_b: np.ndarray) -> Correspondence:
+    """Each sample of a to the nearest sample of b with the same true part (weight 1);
+    samples whose part b lacks go to the nearest sample of b with weight 0."""
+    A, B = np.asarray(points_a, np.float64), np.asarray(points_b, np.float64)
+    la, lb = np.asarray(labels_a, np.int64), np.asarray(labels_b, np.int64)
+    index = cKDTree(B).query(A)[1].astype(np.int64)
+    weight = np.zeros(len(A))
+    for part in np.intersect1d(la, lb):
+        src, dst = np.flatnonzero(la == part), np.flatnonzero(lb == part)
+        index[src] = dst[cKDTree(B[dst]).query(A[src])[1]]
+        weight[src] = 1.0
+    return Correspondence(index, weight)
+
+
+def frame_nn_correspondence(points_a: np.ndarray, points_b: np.ndarray) -> Correspondence:
+    """Each sample of a to the nearest sample of b in the common frame (weight 1)."""
+    index = cKDTree(np.asarray(points_b, np.float64)).query(np.asarray(points_a, np.float64))[1]
+    return Correspondence(index.astype(np.int64), np.ones(len(points_a)))
+
+
+def kmeans_baseline(element_points: Sequence[np.ndarray], num_parts: int, seed: int = 0) -> list[np.ndarray]:
+    """k-means of the input elements of all shapes at once (normalised frame): one label array per shape."""
+    pts = [np.asarray(p, np.float64) for p in element_points]
+    if sum(len(p) for p in pts) < num_parts:
+        raise InputError(f"{sum(len(p) for p in pts)} elements cannot make {num_parts} parts")
+    km = KMeans(n_clusters=int(num_parts), n_init=10, random_state=seed).fit(np.concatenate(pts))
+    return np.split(km.labels_.astype(np.int64), np.cumsum([len(p) for p in pts])[:-1])
+
+
+# ------------------------------------------------------------------ on a finished workspace
+RUNGS = ("samples", "over-segments", "oracle", "frame-nn", "ours", "product", "oracle (auto K)",
+         "frame-nn (auto K)", "ours (auto K)", "trivial k-means")
+
+
+class _Collection:
+    """What every rung needs of a finished workspace, read once."""
+
+    def __init__(self, ws: Workspace, cfg: Config):
+        records = {str(r["id"]): r for r in ws.read_shapes()}
+        self.ids = [i for i in records if ws.analysis(i).exists()]
+        self.analyses, self.shapes, self.truth, self.gt, self.category = [], [], [], [], []
+        for shape_id in self.ids:
+            shape = read_input_shape(records[shape_id])
+            if shape.labels is None:
+                raise InputError(f"shape {shape_id!r} has no ground-truth labels", ws.shapes_json)
+            a = read_analysis(ws, shape_id)
+            is_mesh = shape.faces is not None and len(shape.faces) > 0
+            elements = shape.points[shape.faces].mean(axis=1) if is_mesh else shape.points
+            self.analyses.append(a)
+            self.shapes.append(shape)
+            self.gt.append(np.asarray(shape.labels, np.int64))
+            self.truth.append(sample_truth(a["points"], elements, shape.labels,
+                                           shape.points if is_mesh else None, shape.faces if is_mesh else None))
+            self.category.append(str(records[shape_id].get("category")))
+        index = {i: s for s, i in enumerate(self.ids)}
+        self.pairs = [(index[a], index[b]) for a in self.ids for b in self.ids
+                      if a != b and ws.match(a, b).exists() and match_purpose(ws.match(a, b)) == "match"]
+        sc = cfg.segment
+        self.distances = [shape_distance(a, sc.tangent_cue) for a in self.analyses]
+        self.segments = []
+        for shape_id, a, D in zip(self.ids, self.analyses, self.distances):
+            m = min(sc.num_oversegments, len(a["points"]))
+            path = ws.segmentation_overseg(shape_id)
+            seg = np.load(path) if path.exists() else None
+            if seg is None or seg.shape != (len(a["points"]),) or seg.max() + 1 != m:
+                seg = oversegment(D, a["points"], m, k=cfg.analysis.k)
+            self.segments.append(seg)
+        self.num_parts = int(max(len(np.unique(g[g >= 0])) for g in self.gt))
+        self.cfg = cfg
+        self.ws = ws
+
+    def score(self, sample_labels: Sequence[np.ndarray]) -> dict[str, float]:
+        """Per-category vote mIoU of sample labels mapped to the input elements, and their mean."""
+        sc = self.cfg.segment
+        return self.score_elements([input_labels(s, a["points"], np.asarray(lab, np.int64), sc.input_mapping,
+                                                 sc.input_smoothness)
+                                    for s, a, lab in zip(self.shapes, self.analyses, sample_labels)])
+
+    def score_elements(self, element_labels: Sequence[np.ndarray]) -> dict[str, float]:
+        by_cat: dict[str, tuple[list, list]] = {}
+        for cat, pred, gt in zip(self.category, element_labels, self.gt):
+            keep = gt >= 0
+            preds, gts = by_cat.setdefault(cat, ([], []))
+            preds.append(np.asarray(pred)[keep])
+            gts.append(gt[keep])
+        results = {cat: coseg_vote(p, g, np.unique(np.concatenate(g))) for cat, (p, g) in by_cat.items()}
+        return {"mean": category_mean(results)} | {cat: r.miou for cat, r in results.items()}
+
+    def stage4(self, correspondences: dict, num_parts: int | None) -> tuple[list[np.ndarray], int]:
+        sc = self.cfg.segment
+        res = cosegment(self.distances, self.segments, [a["points"] for a in self.analyses], correspondences,
+                        num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
+                        max_parts=sc.max_parts, k=self.cfg.analysis.k, clustering=sc.clustering,
+                        project_shapes=sc.project_shapes)
+        return res.sample_labels, int(res.num_parts)
+
+
+def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int | None = None,
+           seed: int = 0) -> list[dict]:
+    """The rungs of :data:`RUNGS` on a finished workspace whose inputs carry ground-truth labels.
+
+    Parameters
+    ----------
+    ws : a workspace with Stages II and III run (``segment`` too for the ``product`` rung).
+    cfg : Stage IV settings (default: the workspace's config.json).
+    num_parts : K of the fixed-K rungs (default: the largest true part count of a shape).
+
+    Returns
+    -------
+    One dict per rung: ``rung``, ``K``, ``mean`` (vote mIoU in [0, 1], mean over categories)
+    and one entry per category.
+    """
+    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    cfg = cfg or ws.read_config()
+    col = _Collection(ws, cfg)
+    K = int(num_parts or col.num_parts)
+    analyses = col.analyses
+    rows = [{"rung": "samples", "K": col.num_parts} | col.score(col.truth),
+            {"rung": "over-segments", "K": col.num_parts}
+            | col.score([segment_majority(seg, t) for seg, t in zip(col.segments, col.truth)])]
+    matches = {
+        "oracle": {(a, b): oracle_correspondence(analyses[a]["points"], col.truth[a], analyses[b]["points"],
+                                                 col.truth[b]) for a, b in col.pairs},
+        "frame-nn": {(a, b): frame_nn_correspondence(analyses[a]["points"], analyses[b]["points"])
+                     for a, b in col.pairs},
+        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b]) for a, b in col.pairs},
+    }
+    for name, corr in matches.items():
+        labels, used = col.stage4(corr, K)
+        rows.append({"rung": name, "K": used} | col.score(labels))
+    summary = ws.segmentation_summary
+    if summary.exists() and all(ws.segmentation_input_labels(i).exists() for i in col.ids):
+        rows.append({"rung": "product", "K": int(read_json(summary)["num_parts"])}
+                    | col.score_elements([np.load(ws.segmentation_input_labels(i)) for i in col.ids]))
+    for name, corr in matches.items():
+        labels, used = col.stage4(corr, None)
+        rows.append({"rung": f"{name} (auto K)", "K": used} | col.score(labels))
+    elements = [s.points[s.faces].mean(axis=1) if s.faces is not None and len(s.faces) else s.points
+                for s in col.shapes]
+    rows.append({"rung": "trivial k-means", "K": K} | col.score_elements(kmeans_baseline(elements, K, seed)))
+    return rows
+
+
+def _stage3(ws: Workspace, a: str, b: str) -> Correspondence:
+    mt = read_match(ws, a, b)
+    return Correspondence(np.asarray(mt["nearest"], np.int64), np.asarray(mt["weight"], np.float64))

@@ -1,0 +1,102 @@
+"""The co-segmentation ladder: each rung on tiny cases whose answer is known by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from genanalysis.errors import InputError
+from genanalysis.evaluation.coseg import coseg_vote
+from genanalysis.evaluation.ladder import (
+    RUNGS,
+    frame_nn_correspondence,
+    kmeans_baseline,
+    ladder,
+    oracle_correspondence,
+    sample_truth,
+    segment_majority,
+)
+
+
+def test_sample_truth_takes_the_face_under_the_sample_and_never_an_unlabelled_one():
+    # three unit squares side by side along x, two triangles each: labels 0 | -1 | 1
+    V = np.array([[x, y, 0.0] for x in range(4) for y in (0, 1)])
+    F = np.array([f for i in range(3) for f in ([2 * i, 2 * i + 2, 2 * i + 1], [2 * i + 1, 2 * i + 2, 2 * i + 3])])
+    labels = np.repeat([0, -1, 1], 2)
+    samples = np.array([[0.5, 0.5, 0.1], [2.9, 0.2, -0.1], [1.2, 0.5, 0.0], [1.8, 0.5, 0.0]])
+    got = sample_truth(samples, V[F].mean(axis=1), labels, V, F)
+    # on the unlabelled middle square the nearest labelled face decides: 0 at x = 1.2, 1 at x = 1.8
+    np.testing.assert_array_equal(got, [0, 1, 0, 1])
+    np.testing.assert_array_equal(sample_truth(samples, V[F].mean(axis=1), labels), got)  # point-cloud path
+    with pytest.raises(InputError, match="no labelled element"):
+        sample_truth(samples, V, -np.ones(len(V), int))
+
+
+def test_over_segment_rung_perfect_permuted_and_one_wrong_segment():
+    gt = np.array([0, 0, 0, 0, 1, 1, 1, 1])
+    perfect = segment_majority(np.array([0, 0, 1, 1, 2, 2, 3, 3]), gt)
+    np.testing.assert_array_equal(perfect, gt)
+    assert coseg_vote([perfect], [gt], [0, 1]).miou == 1.0
+    assert coseg_vote([1 - gt], [gt], [0, 1]).miou == 1.0  # a permuted labelling scores the same
+    # one segment straddles the boundary, 3 samples of part 0 and 1 of part 1: that sample goes wrong
+    wrong = segment_majority(np.array([0, 0, 1, 1, 1, 1, 2, 2]), np.array([0, 0, 0, 0, 1, 1, 1, 1]))
+    np.testing.assert_array_equal(wrong, [0, 0, 0, 0, 0, 0, 1, 1])  # tie 2:2 -> the smaller label
+    # by hand: IoU(part 0) = 4/6, IoU(part 1) = 2/4
+    assert coseg_vote([wrong], [gt], [0, 1]).miou == pytest.approx((4 / 6 + 2 / 4) / 2)
+    with pytest.raises(InputError):
+        segment_majority(np.zeros(3, int), np.zeros(4, int))
+
+
+def test_oracle_matches_stay_in_the_part_and_frame_nn_does_not():
+    a = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
+    la = np.array([0, 1, 2])
+    b = np.array([[0.1, 0, 0], [0.9, 0, 0], [5.0, 0, 0]])
+    lb = np.array([1, 0, 0])
+    oracle = oracle_correspondence(a, la, b, lb)
+    np.testing.assert_array_equal(oracle.index, [1, 0, 1])  # part 0 -> b's nearest part-0 sample, 1 -> b0
+    np.testing.assert_array_equal(oracle.weight, [1, 1, 0])  # b has no part 2
+    nn = frame_nn_correspondence(a, b)
+    np.testing.assert_array_equal(nn.index, [0, 1, 1])
+    np.testing.assert_array_equal(nn.weight, [1, 1, 1])
+
+
+def test_kmeans_baseline_splits_two_far_blobs_consistently_across_shapes():
+    rng = np.random.default_rng(0)
+    shapes = [np.concatenate([rng.normal(0, 0.1, (20, 3)), rng.normal(5, 0.1, (30, 3))]) for _ in range(3)]
+    labels = kmeans_baseline(shapes, 2)
+    gt = [np.repeat([0, 1], [20, 30])] * 3
+    assert [len(x) for x in labels] == [50, 50, 50]
+    assert coseg_vote(labels, gt, [0, 1]).miou == 1.0
+    with pytest.raises(InputError, match="cannot make"):
+        kmeans_baseline([np.zeros((2, 3))], 3)
+
+
+def test_ladder_on_a_finished_tiny_workspace(tmp_path):
+    from genanalysis.analysis.stage import analyze_stage
+    from genanalysis.config import preset
+    from genanalysis.evaluation.coseg_stage import coseg_vote_protocol
+    from genanalysis.matching.stage import match_stage
+    from genanalysis.model.fit import fit_stage
+    from genanalysis.model.reconstruct import reconstruct_stage
+    from genanalysis.model.train import train_stage
+    from genanalysis.sdf.prepare import prepare_stage
+    from genanalysis.segmentation.stage import segment_stage
+    from genanalysis.workspace import Workspace
+
+    cfg = preset("tiny")
+    cfg.train.steps = 30
+    cfg.train.checkpoint_every = 30
+    root = tmp_path / "ws"
+    for stage in (train_stage, fit_stage, reconstruct_stage, analyze_stage, match_stage, segment_stage):
+        if stage is train_stage:
+            prepare_stage("builtin:chair:3", root, cfg)
+        stage(root, cfg)
+    rows = {r["rung"]: r for r in ladder(root, cfg, seed=0)}
+    assert list(rows) == list(RUNGS)
+    true_k = rows["samples"]["K"]
+    assert true_k >= 3 and all(rows[r]["K"] == true_k for r in ("oracle", "frame-nn", "ours", "trivial k-means"))
+    # the product rung is the coseg-vote protocol's figure, reached by another code path
+    assert rows["product"]["mean"] == pytest.approx(coseg_vote_protocol(Workspace(root), cfg)["mean"])
+    assert rows["product"]["chair"] == rows["product"]["mean"]
+    # a sample's own true part mapped back can only lose what the mapping loses: it beats k-means here
+    assert rows["samples"]["mean"] > rows["trivial k-means"]["mean"]
