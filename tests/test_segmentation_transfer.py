@@ -51,3 +51,42 @@ def test_bad_inputs():
         transfer_face_labels(S, np.zeros(3, int), S, np.array([[0, 1, 3]]))
     with pytest.raises(ConfigError, match="mode"):
         transfer_face_labels(S, np.zeros(3, int), S, np.array([[0, 1, 2]]), mode="vote")
+
+
+def _folded_strip():
+    """Three unit squares along x in z = 0, then one standing at x = 3 (z in [0, 1]): 8 triangles."""
+    V = np.array([[x, y, 0.0] for x in range(4) for y in (0, 1)] + [[3.0, y, 1.0] for y in (0, 1)])
+    quads = [(0, 2, 3, 1), (2, 4, 5, 3), (4, 6, 7, 5), (6, 8, 9, 7)]
+    F = np.array([f for a, b, c, d in quads for f in ([a, b, c], [a, c, d])])
+    return V, F
+
+
+def test_surface_labels_vote_on_the_face_and_fill_along_the_mesh():
+    from genanalysis.segmentation.transfer import surface_face_labels
+
+    V, F = _folded_strip()
+    # part 0 on the first flat square (two votes for 0, one stray 1 on face 0), part 1 on the standing square
+    S = np.array([[0.2, 0.1, 0.0], [0.3, 0.2, 0.0], [0.25, 0.15, 0.01], [0.2, 0.8, 0.0], [3.0, 0.5, 0.6]])
+    L = np.array([0, 0, 1, 0, 1])
+    plain = surface_face_labels(S, L, V, F, crease_cost=0.0)
+    # face 0 by majority (2:1), face 1 by its vote; the standing square's two faces are nearer part 1
+    # along the mesh than part 0 is, and so is the last flat square (centroids 1 apart, 2 from part 0)
+    np.testing.assert_array_equal(plain, [0, 0, 0, 0, 1, 1, 1, 1])
+    # a costly crease keeps part 1 on the standing square: the flat squares all go to part 0
+    np.testing.assert_array_equal(surface_face_labels(S, L, V, F, crease_cost=100.0), [0, 0, 0, 0, 0, 0, 1, 1])
+
+
+def test_surface_labels_without_shared_vertices_fall_back_to_the_nearest_sample():
+    from genanalysis.segmentation.transfer import surface_face_labels
+
+    V, F = _folded_strip()
+    soup_V, soup_F = V[F].reshape(-1, 3), np.arange(3 * len(F)).reshape(-1, 3)  # no face shares a vertex
+    S = np.array([[0.2, 0.1, 0.0], [3.0, 0.5, 0.6]])
+    got = surface_face_labels(S, np.array([0, 1]), soup_V, soup_F)
+    # the two voted faces keep their votes, every other face its centroid's nearest sample
+    np.testing.assert_array_equal(got, transfer_face_labels(S, np.array([0, 1]), soup_V, soup_F))
+    assert got[0] == 0 and got[-1] == 1
+    with pytest.raises(InputError):
+        surface_face_labels(S, np.array([0, -1]), V, F)
+    with pytest.raises(ConfigError):
+        surface_face_labels(S, np.array([0, 1]), V, F, crease_cost=-1)

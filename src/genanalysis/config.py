@@ -230,6 +230,12 @@ class SegmentConfig:
     """"njw": unit-length embedding rows, k-means, K by the eigengap; "fps-gmm": DESIGN §8.3 as written."""
     project_shapes: bool = True
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
+    input_mapping: str = "surface"
+    """Sample labels -> input mesh faces: "surface" (samples vote on the face they lie on, the rest
+    filled along the mesh, stopping at creases) or "centroid" (sample nearest each face centroid)."""
+    input_smoothness: float = 3.0
+    """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
+    mesh's concave creases (0: no graph cut)."""
 
 
 @dataclass
@@ -356,6 +362,10 @@ def _check_positive(cfg: Config) -> None:
     for key, value in checks.items():
         if value <= 0:
             raise ConfigError(f"{key!r} must be positive, got {value!r}")
+    if not cfg.segment.input_smoothness >= 0:
+        raise ConfigError(f"'segment.input_smoothness' must be >= 0, got {cfg.segment.input_smoothness!r}")
+    if cfg.segment.input_mapping not in ("surface", "centroid"):
+        raise ConfigError(f"'segment.input_mapping' must be 'surface' or 'centroid', got {cfg.segment.input_mapping!r}")
     if cfg.model.depth < 2:
         raise ConfigError(f"'model.depth' must be at least 2, got {cfg.model.depth}")
 

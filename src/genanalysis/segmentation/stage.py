@@ -46,12 +46,20 @@ def read_input_shape(record: dict[str, Any]):
     return shape
 
 
-def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray) -> np.ndarray:
-    """Labels of the input shape's faces (meshes) or points (point clouds), nearest sample in the normalised frame."""
-    from genanalysis.segmentation.transfer import transfer_face_labels, transfer_point_labels
+def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray, mapping: str = "surface",
+                 smoothness: float = 3.0) -> np.ndarray:
+    """Labels of the input shape's faces (meshes) or points (point clouds) from labelled samples
+    (normalised frame). Meshes: ``"surface"``, the samples on each face vote, the rest of the
+    mesh is filled along its adjacency and a graph cut of weight ``smoothness`` moves the
+    boundaries onto concave creases (``surface_face_labels``); ``"centroid"``, the sample
+    nearest each face's centroid. Point clouds: the nearest sample."""
+    from genanalysis.segmentation.transfer import surface_face_labels, transfer_face_labels, transfer_point_labels
 
     if shape.faces is not None and len(shape.faces):
-        return transfer_face_labels(sample_points, sample_labels, shape.points, np.asarray(shape.faces, np.int64))
+        faces = np.asarray(shape.faces, np.int64)
+        if mapping == "surface":
+            return surface_face_labels(sample_points, sample_labels, shape.points, faces, smoothness=smoothness)
+        return transfer_face_labels(sample_points, sample_labels, shape.points, faces)
     return transfer_point_labels(sample_points, sample_labels, shape.points)
 
 
@@ -69,7 +77,8 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     sc = cfg.segment
     return {"num_oversegments": sc.num_oversegments, "num_similar": sc.num_similar, "cross_weight": sc.cross_weight,
             "tangent_cue": sc.tangent_cue, "requested_parts": num_parts, "max_parts": sc.max_parts,
-            "clustering": sc.clustering, "project_shapes": sc.project_shapes, "k": cfg.analysis.k}
+            "clustering": sc.clustering, "project_shapes": sc.project_shapes, "k": cfg.analysis.k,
+            "input_mapping": sc.input_mapping, "input_smoothness": sc.input_smoothness}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
@@ -163,7 +172,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         atomic_save_npy(ws.segmentation_labels(shape_id), labels)
         per_shape[shape_id] = {str(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
         try:
-            _write_input_labels(ws, records[shape_id], a["points"], labels)
+            _write_input_labels(ws, cfg, records[shape_id], a["points"], labels)
         except GenAnalysisError as err:
             failed[shape_id] = str(err)
             tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
@@ -186,12 +195,13 @@ def _up_to_date(ws: Workspace, summary: dict, ids: list[str], settings: dict, ma
     return all(p.stat().st_mtime_ns <= made for p in inputs)
 
 
-def _write_input_labels(ws: Workspace, record: dict[str, Any], sample_points: np.ndarray,
+def _write_input_labels(ws: Workspace, cfg: Config, record: dict[str, Any], sample_points: np.ndarray,
                         sample_labels: np.ndarray) -> None:
     from genanalysis.io.writers import write_ply
 
     shape = read_input_shape(record)
-    labels = input_labels(shape, sample_points, sample_labels)
+    labels = input_labels(shape, sample_points, sample_labels, cfg.segment.input_mapping,
+                          cfg.segment.input_smoothness)
     atomic_save_npy(ws.segmentation_input_labels(str(record["id"])), labels)
     is_mesh = shape.faces is not None and len(shape.faces) > 0
     write_ply(ws.segmentation_ply(str(record["id"])), shape.points, shape.faces if is_mesh else None,

@@ -170,7 +170,8 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
     samples = np.asarray(_analysis(ws, target)["points"], np.float64)
     tc = cfg.transfer
     sample_out = carry_labels(np.concatenate(pts), np.concatenate(labs), samples, np.concatenate(wts), tc.k, tc.tau)
-    return np.asarray(input_labels(target_shape, samples, sample_out), np.int64), used
+    return np.asarray(input_labels(target_shape, samples, sample_out, cfg.segment.input_mapping,
+                                   cfg.segment.input_smoothness), np.int64), used
 
 
 def source_sample_labels(ws: Workspace, source: str, shape, labels: np.ndarray) -> np.ndarray:
