@@ -178,7 +178,7 @@ class _Collection:
         res = cosegment(self.distances, self.segments, [a["points"] for a in self.analyses], correspondences,
                         num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
                         max_parts=sc.max_parts, k=self.cfg.analysis.k, clustering=sc.clustering,
-                        project_shapes=sc.project_shapes)
+                        project_shapes=sc.project_shapes, embedding_columns=sc.embedding_columns)
         return res.sample_labels, int(res.num_parts)
 
 

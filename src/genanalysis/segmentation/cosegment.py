@@ -70,6 +70,7 @@ def cosegment(
     seed: int = 0,
     clustering: str = "njw",
     project_shapes: bool = True,
+    embedding_columns: int | None = None,
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -90,6 +91,9 @@ def cosegment(
     clustering : "njw" or "fps-gmm" (module docstring).
     project_shapes : embed orthogonally to the per-shape constant functions
         (``spectral_embedding(groups=...)``); ignored when no shape has 2 segments.
+    embedding_columns : "njw": k-means on the first this many embedding columns; None: K
+        (one per part; with 9 columns at K = 4 the slow directions that split large parts
+        outvote the one that isolates a small part, README).
 
     Returns
     -------
@@ -120,7 +124,10 @@ def cosegment(
         scores = lam
         if num_parts is None:
             K = eigengap_num_parts(lam, max_parts)
-        clusters = kmeans_parts(normalize_rows(X), K, seed=seed)
+        cols = K if embedding_columns is None else int(embedding_columns)
+        if cols < 1:
+            raise ConfigError(f"embedding_columns = {embedding_columns} must be >= 1")
+        clusters = kmeans_parts(normalize_rows(X[:, :cols]), K, seed=seed)
     else:
         if num_parts is None:
             centres, scores = fps_radii(X, min(int(max_parts), T))

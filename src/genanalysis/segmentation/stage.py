@@ -78,7 +78,8 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     return {"num_oversegments": sc.num_oversegments, "num_similar": sc.num_similar, "cross_weight": sc.cross_weight,
             "tangent_cue": sc.tangent_cue, "requested_parts": num_parts, "max_parts": sc.max_parts,
             "clustering": sc.clustering, "project_shapes": sc.project_shapes, "k": cfg.analysis.k,
-            "input_mapping": sc.input_mapping, "input_smoothness": sc.input_smoothness}
+            "input_mapping": sc.input_mapping, "input_smoothness": sc.input_smoothness,
+            "embedding_columns": sc.embedding_columns}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
@@ -164,7 +165,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     result = cosegment(distances, segments, [a["points"] for a in analyses], correspondences,
                        num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
                        max_parts=sc.max_parts, k=cfg.analysis.k, clustering=sc.clustering,
-                       project_shapes=sc.project_shapes)
+                       project_shapes=sc.project_shapes, embedding_columns=sc.embedding_columns)
     failed: dict[str, str] = {}
     per_shape: dict[str, dict[str, int]] = {}
     for shape_id, a, labels in zip(ids, analyses, result.sample_labels):
