@@ -163,15 +163,16 @@ def test_projected_embedding_lanczos_matches_dense():
         spectral_embedding(W, 5, groups=np.array([0, 5, 5, 240]))
 
 
-def test_njw_clusters_the_first_k_embedding_columns(collection):
+def test_njw_clusters_the_chosen_embedding_columns(collection):
     shapes, Ds, segs, corr = collection
     pts = [s[0] for s in shapes]
     res = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2)
-    # by definition: k-means (seed 0) of the unit rows of the embedding's first K = 3 columns
-    want = kmeans_parts(normalize_rows(res.embedding[:, :3]), 3, seed=0).labels
+    # by definition: k-means (seed 0) of the unit rows of all embedding columns (9), or of the first K = 3
+    assert res.embedding.shape[1] == 9
+    want = kmeans_parts(normalize_rows(res.embedding), 3, seed=0).labels
     np.testing.assert_array_equal(np.concatenate(res.segment_labels), want)
-    nine = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, embedding_columns=9)
-    want9 = kmeans_parts(normalize_rows(nine.embedding[:, :9]), 3, seed=0).labels
-    np.testing.assert_array_equal(np.concatenate(nine.segment_labels), want9)
+    three = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, embedding_columns=3)
+    want3 = kmeans_parts(normalize_rows(three.embedding[:, :3]), 3, seed=0).labels
+    np.testing.assert_array_equal(np.concatenate(three.segment_labels), want3)
     with pytest.raises(ConfigError, match="embedding_columns"):
         cosegment(Ds, segs, pts, corr, num_parts=3, embedding_columns=0)

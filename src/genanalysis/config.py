@@ -231,7 +231,7 @@ class SegmentConfig:
     project_shapes: bool = True
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
     embedding_columns: int | None = None
-    """"njw": spectral embedding columns the k-means sees; None: K, one per part (9 before)."""
+    """"njw": spectral embedding columns the k-means sees; None: all (9)."""
     input_mapping: str = "surface"
     """Sample labels -> input mesh faces: "surface" (samples vote on the face they lie on, the rest
     filled along the mesh, stopping at creases) or "centroid" (sample nearest each face centroid)."""

@@ -91,9 +91,10 @@ def cosegment(
     clustering : "njw" or "fps-gmm" (module docstring).
     project_shapes : embed orthogonally to the per-shape constant functions
         (``spectral_embedding(groups=...)``); ignored when no shape has 2 segments.
-    embedding_columns : "njw": k-means on the first this many embedding columns; None: K
-        (one per part; with 9 columns at K = 4 the slow directions that split large parts
-        outvote the one that isolates a small part, README).
+    embedding_columns : "njw": k-means on the first this many embedding columns; None: all of
+        them (num_eigenvectors − 1). K columns (one per part) lifts the oracle rung of the
+        README run (79 -> 90: the small arm part gets its own cluster) but drops COSEG
+        chairs' (69 -> 54), so it is not the default (README).
 
     Returns
     -------
@@ -124,10 +125,9 @@ def cosegment(
         scores = lam
         if num_parts is None:
             K = eigengap_num_parts(lam, max_parts)
-        cols = K if embedding_columns is None else int(embedding_columns)
-        if cols < 1:
+        if embedding_columns is not None and int(embedding_columns) < 1:
             raise ConfigError(f"embedding_columns = {embedding_columns} must be >= 1")
-        clusters = kmeans_parts(normalize_rows(X[:, :cols]), K, seed=seed)
+        clusters = kmeans_parts(normalize_rows(X[:, :embedding_columns]), K, seed=seed)
     else:
         if num_parts is None:
             centres, scores = fps_radii(X, min(int(max_parts), T))
