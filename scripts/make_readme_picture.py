@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                 path = make_picture(ws.root, Path(args.out), "synthetic viz test workspace (exact labels and "
                                     "matches, not results of the method)", args.size)
         elif args.workspace:
-            path = make_picture(Path(args.workspace), Path(args.out), f"GenAnalysis results: {args.workspace}",
+            path = make_picture(Path(args.workspace), Path(args.out), f"GenAnalysis results: workspace {Path(args.workspace).name}",
                                 args.size)
         else:
             ap.error("give a workspace or --synthetic")
