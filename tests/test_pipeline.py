@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from genanalysis.cli import main
 from genanalysis.config import preset
+from genanalysis.errors import ConfigError
 from genanalysis.pipeline import apply_overrides, run_pipeline
 from genanalysis.workspace import Workspace
 
@@ -70,3 +72,13 @@ def test_run_bad_override(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "unknown key 'segment.bogus'" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "ws").exists()
+
+
+@pytest.mark.parametrize("item, message", [
+    ("segment.embedding_columns=0", "embedding_columns"),
+    ("segment.input_smoothness=-1", "input_smoothness"),
+    ("segment.input_mapping=\"nearest\"", "input_mapping"),
+])
+def test_stage_iv_mapping_settings_are_validated(item, message):
+    with pytest.raises(ConfigError, match=message):
+        apply_overrides(preset("tiny"), [item])

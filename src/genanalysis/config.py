@@ -364,6 +364,8 @@ def _check_positive(cfg: Config) -> None:
     for key, value in checks.items():
         if value <= 0:
             raise ConfigError(f"{key!r} must be positive, got {value!r}")
+    if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:
+        raise ConfigError(f"'segment.embedding_columns' must be >= 1 or null, got {cfg.segment.embedding_columns!r}")
     if not cfg.segment.input_smoothness >= 0:
         raise ConfigError(f"'segment.input_smoothness' must be >= 0, got {cfg.segment.input_smoothness!r}")
     if cfg.segment.input_mapping not in ("surface", "centroid"):

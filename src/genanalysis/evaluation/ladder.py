@@ -125,7 +125,7 @@ class _Collection:
     def __init__(self, ws: Workspace, cfg: Config):
         records = {str(r["id"]): r for r in ws.read_shapes()}
         self.ids = [i for i in records if ws.analysis(i).exists()]
-        self.analyses, self.shapes, self.truth, self.gt, self.category = [], [], [], [], []
+        self.analyses, self.shapes, self.elements, self.truth, self.gt, self.category = [], [], [], [], [], []
         for shape_id in self.ids:
             shape = read_input_shape(records[shape_id])
             if shape.labels is None:
@@ -135,6 +135,7 @@ class _Collection:
             elements = shape.points[shape.faces].mean(axis=1) if is_mesh else shape.points
             self.analyses.append(a)
             self.shapes.append(shape)
+            self.elements.append(elements)
             self.gt.append(np.asarray(shape.labels, np.int64))
             self.truth.append(sample_truth(a["points"], elements, shape.labels,
                                            shape.points if is_mesh else None, shape.faces if is_mesh else None))
@@ -154,7 +155,6 @@ class _Collection:
             self.segments.append(seg)
         self.num_parts = int(max(len(np.unique(g[g >= 0])) for g in self.gt))
         self.cfg = cfg
-        self.ws = ws
 
     def score(self, sample_labels: Sequence[np.ndarray]) -> dict[str, float]:
         """Per-category vote mIoU of sample labels mapped to the input elements, and their mean."""
@@ -222,9 +222,7 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
     for name, corr in matches.items():
         labels, used = col.stage4(corr, None)
         rows.append({"rung": f"{name} (auto K)", "K": used} | col.score(labels))
-    elements = [s.points[s.faces].mean(axis=1) if s.faces is not None and len(s.faces) else s.points
-                for s in col.shapes]
-    rows.append({"rung": "trivial k-means", "K": K} | col.score_elements(kmeans_baseline(elements, K, seed)))
+    rows.append({"rung": "trivial k-means", "K": K} | col.score_elements(kmeans_baseline(col.elements, K, seed)))
     return rows
 
 

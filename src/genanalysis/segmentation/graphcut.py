@@ -65,17 +65,16 @@ def potts_alpha_expansion(unary: np.ndarray, edges: np.ndarray, weights: np.ndar
 def _expansion(U, p, q, w, lab, alpha) -> np.ndarray:
     """Which nodes switch to alpha in the best expansion move (x = 1: switch; sink side)."""
     n = U.shape[0]
-    keep = U[np.arange(n), lab]
-    switch = U[:, alpha].copy()
+    cost0 = U[np.arange(n), lab]  # keep the current label (x = 0)
+    cost1 = U[:, alpha].copy()  # switch to alpha (x = 1)
     fixed = lab == alpha
-    switch[fixed] = keep[fixed]  # already alpha: both choices mean the same label
+    cost1[fixed] = cost0[fixed]  # already alpha: both choices mean the same label
     # pairwise terms E(x_p, x_q) = w [label_p != label_q] with A = E00, B = E01, C = E10, D = E11 = 0
     A = w * (lab[p] != lab[q])
     B = w * (lab[p] != alpha)
     C = w * (lab[q] != alpha)
     # E = A + (C - A) x_p + (D - C) x_q + (B + C - A - D)(1 - x_p) x_q: unary parts and a p -> q edge,
     # B + C - A >= 0 for Potts (at most one of label_p, label_q is alpha when they differ)
-    cost1, cost0 = switch.copy(), keep.copy()
     np.add.at(cost1, p, C - A)
     np.add.at(cost1, q, -C)
     pair = B + C - A

@@ -141,8 +141,9 @@ def surface_face_labels(
     nF = F.shape[0]
     if nF == 0:
         return np.zeros(0, dtype=np.int64)
+    spacing = float(np.median(cKDTree(S).query(S, 2)[0][:, 1])) if len(S) > 1 else None
     if max_distance is None:
-        max_distance = 2.0 * float(np.median(cKDTree(S).query(S, 2)[0][:, 1])) if len(S) > 1 else np.inf
+        max_distance = 2.0 * spacing if spacing is not None else np.inf
     sq, near, _ = igl.point_mesh_squared_distance(S, V, F)
     close = np.asarray(sq) <= max_distance**2
     votes = np.zeros((nF, int(lab.max()) + 1), np.int64)
@@ -151,12 +152,13 @@ def surface_face_labels(
     out = votes.argmax(axis=1)
     mesh = trimesh.Trimesh(V, F, process=False, validate=False)
     adj = mesh.face_adjacency
+    centroids = V[F].mean(axis=1)
+    # dihedral angle at concave edges, 0 at convex ones: where parts meet
+    concave_angle = np.where(~np.asarray(mesh.face_adjacency_convex, bool),
+                             np.nan_to_num(mesh.face_adjacency_angles), 0.0) if len(adj) else np.zeros(0)
     if (~voted).any() and len(adj):
-        centroids = V[F].mean(axis=1)
         length = np.linalg.norm(centroids[adj[:, 0]] - centroids[adj[:, 1]], axis=1)
-        concave = ~np.asarray(mesh.face_adjacency_convex, bool)
-        angle = np.where(concave, np.nan_to_num(mesh.face_adjacency_angles), 0.0)
-        cost = length * (1.0 + crease_cost * angle / np.pi) + 1e-12
+        cost = length * (1.0 + crease_cost * concave_angle / np.pi) + 1e-12
         graph = scipy.sparse.coo_matrix((cost, (adj[:, 0], adj[:, 1])), shape=(nF, nF)).tocsr()
         sources = np.flatnonzero(voted)
         dist, _, origin = scipy.sparse.csgraph.dijkstra(graph, directed=False, indices=sources,
@@ -165,25 +167,22 @@ def surface_face_labels(
         out[reach] = out[origin[reach]]
         voted = voted | reach
     if (~voted).any():
-        out[~voted] = transfer_point_labels(S, lab, V[F[~voted]].mean(axis=1))
+        out[~voted] = transfer_point_labels(S, lab, centroids[~voted])
     if smoothness > 0 and len(adj) and lab.max() > 0:
-        out = _graph_cut_refine(S, lab, V, F, mesh, out, smoothness, crease_angle)
+        h = spacing if spacing else 1.0
+        out = _graph_cut_refine(S, lab, centroids, mesh, concave_angle, out, h, smoothness, crease_angle)
     return out.astype(np.int64)
 
 
-def _graph_cut_refine(S, lab, V, F, mesh, init, smoothness, crease_angle) -> np.ndarray:
-    h = float(np.median(cKDTree(S).query(S, 2)[0][:, 1])) if len(S) > 1 else 1.0
-    h = h if h > 0 else 1.0
-    centroids = V[F].mean(axis=1)
+def _graph_cut_refine(S, lab, centroids, mesh, concave_angle, init, h, smoothness, crease_angle) -> np.ndarray:
+    """The Potts refinement of ``surface_face_labels`` (its ``smoothness``); h: the sample spacing."""
     L = int(lab.max()) + 1
-    dist = np.full((len(F), L), np.inf)
+    dist = np.full((len(centroids), L), np.inf)
     for part in np.unique(lab):
         dist[:, part] = cKDTree(S[lab == part]).query(centroids)[0]
     excess = np.minimum((dist - dist.min(axis=1, keepdims=True)) / h, 3.0)
     unary = excess**2 * (np.asarray(mesh.area_faces) / h**2)[:, None]
-    concave = ~np.asarray(mesh.face_adjacency_convex, bool)
-    angle = np.where(concave, np.nan_to_num(mesh.face_adjacency_angles), 0.0)
-    edge = V[mesh.face_adjacency_edges]
+    edge = mesh.vertices[mesh.face_adjacency_edges]
     length = np.linalg.norm(edge[:, 0] - edge[:, 1], axis=1)
-    weight = smoothness * (length / h) * np.exp(-((angle / crease_angle) ** 2))
+    weight = smoothness * (length / h) * np.exp(-((concave_angle / crease_angle) ** 2))
     return potts_alpha_expansion(unary, mesh.face_adjacency, weight, init=np.minimum(init, L - 1))
