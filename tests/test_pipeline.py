@@ -76,6 +76,7 @@ def test_run_bad_override(tmp_path, capsys):
 
 @pytest.mark.parametrize("item, message", [
     ("segment.embedding_columns=0", "embedding_columns"),
+    ("segment.min_parts=1", "min_parts"),
     ("segment.input_smoothness=-1", "input_smoothness"),
     ("segment.input_mapping=\"nearest\"", "input_mapping"),
 ])

@@ -96,6 +96,18 @@ def test_eigengap_picks_the_largest_jump():
     assert eigengap_num_parts([0.0, 0.3], 10) == 1
 
 
+def test_min_parts_skips_the_gaps_below_it():
+    lam = [0.0, 0.1, 0.5, 0.55, 0.7]  # gaps after K = 2, 3, 4: 0.4, 0.05, 0.15
+    assert eigengap_num_parts(lam, 10) == 2
+    assert eigengap_num_parts(lam, 10, min_parts=3) == 4
+    assert eigengap_num_parts(lam, 10, min_parts=4) == 4
+    assert eigengap_num_parts(lam, 3, min_parts=5) == 3  # max_parts wins
+    radii = [1.0, 0.9, 0.3, 0.25]  # r_{K-1}/r_K for K = 2, 3, 4: 1.11, 3, 1.2
+    assert choose_num_parts(radii) == 3
+    assert choose_num_parts(radii, min_parts=4) == 4
+    assert choose_num_parts(radii, min_parts=9) == 4  # clipped to the radii given
+
+
 @pytest.mark.parametrize("count", [2, 3, 4, 5])
 def test_eigengap_counts_weakly_linked_cliques(count):
     rng = np.random.default_rng(count)

@@ -226,6 +226,11 @@ class SegmentConfig:
     """False: the No-TanAnal ablation."""
     max_parts: int = 10
     """Largest number of parts considered when num_parts is None."""
+    min_parts: int = 3
+    """Smallest number of parts considered when num_parts is None. The largest spectral gap of every
+    collection measured (README) is the one after K = 2, a split of a shape's top from its bottom; 3
+    keeps that split from being taken as the part count (2: the eigengap over every K; max_parts wins
+    when smaller)."""
     clustering: str = "njw"
     """"njw": unit-length embedding rows, k-means, K by the eigengap; "fps-gmm": DESIGN §8.3 as written."""
     project_shapes: bool = True
@@ -366,6 +371,8 @@ def _check_positive(cfg: Config) -> None:
             raise ConfigError(f"{key!r} must be positive, got {value!r}")
     if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:
         raise ConfigError(f"'segment.embedding_columns' must be >= 1 or null, got {cfg.segment.embedding_columns!r}")
+    if cfg.segment.min_parts < 2:
+        raise ConfigError(f"'segment.min_parts' must be >= 2, got {cfg.segment.min_parts!r}")
     if not cfg.segment.input_smoothness >= 0:
         raise ConfigError(f"'segment.input_smoothness' must be >= 0, got {cfg.segment.input_smoothness!r}")
     if cfg.segment.input_mapping not in ("surface", "centroid"):
@@ -409,7 +416,6 @@ def _cpu() -> Config:
         # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
         analysis=AnalysisConfig(num_points=500, num_fields=16),
         match=MatchConfig(num_steps=2, neighbours=5),
-        segment=SegmentConfig(num_oversegments=30),
     )
 
 

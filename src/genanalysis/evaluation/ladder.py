@@ -35,7 +35,7 @@ from genanalysis.matching.stage import match_purpose, read_match
 from genanalysis.segmentation.affinity import Correspondence
 from genanalysis.segmentation.cosegment import cosegment
 from genanalysis.segmentation.overseg import oversegment
-from genanalysis.segmentation.stage import input_labels, read_input_shape, shape_distance
+from genanalysis.segmentation.stage import cosegment_options, input_labels, read_input_shape, shape_distance
 from genanalysis.workspace import Workspace, read_json
 
 
@@ -174,11 +174,8 @@ class _Collection:
         return {"mean": category_mean(results)} | {cat: r.miou for cat, r in results.items()}
 
     def stage4(self, correspondences: dict, num_parts: int | None) -> tuple[list[np.ndarray], int]:
-        sc = self.cfg.segment
         res = cosegment(self.distances, self.segments, [a["points"] for a in self.analyses], correspondences,
-                        num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
-                        max_parts=sc.max_parts, k=self.cfg.analysis.k, clustering=sc.clustering,
-                        project_shapes=sc.project_shapes, embedding_columns=sc.embedding_columns)
+                        num_parts=num_parts, **cosegment_options(self.cfg))
         return res.sample_labels, int(res.num_parts)
 
 

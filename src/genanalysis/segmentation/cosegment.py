@@ -66,6 +66,7 @@ def cosegment(
     cross_weight: float = 2.0,
     num_eigenvectors: int = 10,
     max_parts: int = 10,
+    min_parts: int = 2,
     k: int = 10,
     seed: int = 0,
     clustering: str = "njw",
@@ -86,6 +87,7 @@ def cosegment(
     cross_weight : λ of the inter-shape blocks.
     num_eigenvectors : e; the embedding uses u_2..u_e.
     max_parts : largest K considered when choosing automatically.
+    min_parts : smallest K considered when choosing automatically (>= 2).
     k : neighbours of the kNN graph.
     seed : seed of the mixture fit.
     clustering : "njw" or "fps-gmm" (module docstring).
@@ -124,14 +126,14 @@ def cosegment(
     if clustering == "njw":
         scores = lam
         if num_parts is None:
-            K = eigengap_num_parts(lam, max_parts)
+            K = eigengap_num_parts(lam, max_parts, min_parts)
         if embedding_columns is not None and int(embedding_columns) < 1:
             raise ConfigError(f"embedding_columns = {embedding_columns} must be >= 1")
         clusters = kmeans_parts(normalize_rows(X[:, :embedding_columns]), K, seed=seed)
     else:
         if num_parts is None:
             centres, scores = fps_radii(X, min(int(max_parts), T))
-            K = choose_num_parts(scores)
+            K = choose_num_parts(scores, min_parts)
         else:
             centres, scores = farthest_point_centres(X, K)
         clusters = soft_kmeans(X, X[centres[:K]], seed=seed)

@@ -157,15 +157,16 @@ def fps_radii(X: np.ndarray, max_centres: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(centres, dtype=np.int64), np.asarray(radii)
 
 
-def choose_num_parts(radii: np.ndarray) -> int:
-    """K in [2, len(radii)] maximising r_{K−1}/r_K (first K with r_K = 0 wins); 1 if len < 2."""
+def choose_num_parts(radii: np.ndarray, min_parts: int = 2) -> int:
+    """K in [min_parts, len(radii)] maximising r_{K−1}/r_K (first K with r_K = 0 wins); 1 if len < 2."""
     r = np.asarray(radii, dtype=np.float64)
     if r.size < 2:
         return 1
     zero = np.flatnonzero(r[1:] <= 1e-12 * max(r[0], 1e-300))
     if zero.size:
         return int(zero[0]) + 2
-    return int(np.argmax(r[:-1] / r[1:])) + 2
+    low = min(max(int(min_parts), 2), r.size)
+    return int(np.argmax(r[low - 2:-1] / r[low - 1:])) + low
 
 
 def farthest_point_centres(X: np.ndarray, num_parts: int) -> tuple[np.ndarray, np.ndarray]:
@@ -266,13 +267,14 @@ def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 1
     return SoftClusters(np.searchsorted(used, km.labels_).astype(np.int64), prob[:, order])
 
 
-def eigengap_num_parts(eigenvalues: np.ndarray, max_parts: int) -> int:
-    """K in [2, max_parts] after which the Laplacian spectrum jumps most: argmax_K λ_{K+1} − λ_K.
+def eigengap_num_parts(eigenvalues: np.ndarray, max_parts: int, min_parts: int = 2) -> int:
+    """K in [min_parts, max_parts] after which the Laplacian spectrum jumps most: argmax_K λ_{K+1} − λ_K.
 
     Parameters
     ----------
     eigenvalues : ascending Laplacian eigenvalues λ_1 = 0, λ_2, ... (``spectral_embedding``).
     max_parts : largest K (clipped to len − 1).
+    min_parts : smallest K (>= 2; clipped to the largest K).
 
     Returns
     -------
@@ -282,5 +284,6 @@ def eigengap_num_parts(eigenvalues: np.ndarray, max_parts: int) -> int:
     top = min(int(max_parts), lam.size - 1)
     if top < 2:
         return 1
-    gaps = lam[2:top + 1] - lam[1:top]  # gaps[K - 2] = λ_{K+1} − λ_K, K = 2..top
-    return int(np.argmax(gaps)) + 2
+    low = min(max(int(min_parts), 2), top)
+    gaps = lam[low:top + 1] - lam[low - 1:top]  # gaps[K - low] = λ_{K+1} − λ_K, K = low..top
+    return int(np.argmax(gaps)) + low

@@ -75,11 +75,17 @@ def shape_distance(analysis: dict[str, np.ndarray], tangent_cue: bool) -> np.nda
 
 def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     sc = cfg.segment
-    return {"num_oversegments": sc.num_oversegments, "num_similar": sc.num_similar, "cross_weight": sc.cross_weight,
-            "tangent_cue": sc.tangent_cue, "requested_parts": num_parts, "max_parts": sc.max_parts,
-            "clustering": sc.clustering, "project_shapes": sc.project_shapes, "k": cfg.analysis.k,
-            "input_mapping": sc.input_mapping, "input_smoothness": sc.input_smoothness,
-            "embedding_columns": sc.embedding_columns}
+    return cosegment_options(cfg) | {"num_oversegments": sc.num_oversegments, "tangent_cue": sc.tangent_cue,
+                                     "requested_parts": num_parts, "input_mapping": sc.input_mapping,
+                                     "input_smoothness": sc.input_smoothness}
+
+
+def cosegment_options(cfg: Config) -> dict[str, Any]:
+    """The keyword arguments of ``cosegment`` that the config sets (all but num_parts)."""
+    sc = cfg.segment
+    return {"num_similar": sc.num_similar, "cross_weight": sc.cross_weight, "max_parts": sc.max_parts,
+            "min_parts": sc.min_parts, "k": cfg.analysis.k, "clustering": sc.clustering,
+            "project_shapes": sc.project_shapes, "embedding_columns": sc.embedding_columns}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
@@ -163,9 +169,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
             continue
         correspondences[(index[a], index[b])] = Correspondence(nearest, np.asarray(mt["weight"], np.float64))
     result = cosegment(distances, segments, [a["points"] for a in analyses], correspondences,
-                       num_parts=num_parts, num_similar=sc.num_similar, cross_weight=sc.cross_weight,
-                       max_parts=sc.max_parts, k=cfg.analysis.k, clustering=sc.clustering,
-                       project_shapes=sc.project_shapes, embedding_columns=sc.embedding_columns)
+                       num_parts=num_parts, **cosegment_options(cfg))
     failed: dict[str, str] = {}
     per_shape: dict[str, dict[str, int]] = {}
     for shape_id, a, labels in zip(ids, analyses, result.sample_labels):
