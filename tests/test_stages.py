@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 
 from genanalysis.analysis.stage import analyze_stage, load_stage_model, read_analysis
 from genanalysis.cli import main
@@ -333,6 +334,30 @@ def test_true_matches_identity_and_exact_labels(ws, tmp_path):
         assert evaluate_stage(cws, _cfg(), protocol=name)["mean"] == pytest.approx(1.0)
     metrics = json.loads(cws.metrics_json.read_text())
     assert {"procedural-gt", "coseg-vote", "coseg-daenet"} <= set(metrics)
+
+
+def test_procedural_gt_scores_frame_nn_beside_ours(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    names = sorted(p.stem for p in cws.matches_dir.glob("*.npz"))
+    (a, b), (c, d) = names[0].split("__"), names[1].split("__")
+    # pair 1: our points are frame-nn's (the nearest target sample); pair 2: thrown far off
+    for (src, tgt), how in (((a, b), "nearest"), ((c, d), "far")):
+        with np.load(cws.match(src, tgt)) as f:
+            data = {k: f[k] for k in f.files}
+        samples = read_analysis(cws, tgt)["points"]
+        if how == "nearest":
+            data["target_points"] = samples[cKDTree(samples).query(data["source_points"])[1]]
+        else:
+            data["target_points"] = data["target_points"] + 10.0
+        np.savez(cws.match(src, tgt), **data)
+    entry = evaluate_stage(cws, _cfg(), protocol="procedural-gt")
+    same, far = entry["per_pair"][f"{a}:{b}"], entry["per_pair"][f"{c}:{d}"]
+    assert same["mean_error"] == pytest.approx(same["frame_nn_error"], rel=1e-12)
+    assert f"{a}:{b}" not in entry["worse_than_frame_nn"] and f"{c}:{d}" in entry["worse_than_frame_nn"]
+    assert far["mean_error"] > 1.0 > far["frame_nn_error"]
+    assert set(entry["worse_than_frame_nn"]) == {k for k, v in entry["per_pair"].items()
+                                                 if v["mean_error"] > v["frame_nn_error"]}
+    assert 0 <= entry["closer_fraction"] < 1 and np.isfinite(entry["frame_nn_error"])
 
 
 def test_coseg_protocol_counts_a_wrong_labelling(ws, tmp_path):

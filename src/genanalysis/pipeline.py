@@ -163,12 +163,24 @@ def summarize_metrics(workspace: str | Path) -> str:
     for name, entry in metrics.items():
         value = entry.get("mean", entry.get("value")) if isinstance(entry, dict) else entry
         if isinstance(value, float):
-            lines.append(f"{name:<28} {value:.6g}")
+            lines.append(f"{name:<40} {value:.6g}")
     gt = metrics.get("procedural-gt")
     if isinstance(gt, dict):
-        for key, label in (("mean_error", "correspondence error"), ("confident_shared", "confident (shared parts)"),
+        if isinstance(gt.get("mean_error"), float):
+            line = f"{'procedural-gt correspondence error':<40} {gt['mean_error']:.4f} of the diagonal"
+            if isinstance(gt.get("frame_nn_error"), float):
+                line += f" (frame-nn {gt['frame_nn_error']:.4f}"
+                if isinstance(gt.get("closer_fraction"), float):
+                    line += f"; ours closer on {100 * gt['closer_fraction']:.1f} % of samples"
+                line += ")"
+            lines.append(line)
+            worse = gt.get("worse_than_frame_nn")
+            if worse:
+                shown = ", ".join(worse[:3]) + (", ..." if len(worse) > 3 else "")
+                lines.append(f"{'':<40} worse than frame-nn on {len(worse)} of {gt.get('pairs')} pairs ({shown})")
+        for key, label in (("confident_shared", "confident (shared parts)"),
                            ("confident_absent", "confident (absent parts)"), ("coseg_vote", "co-seg mIoU (vote)"),
                            ("coseg_daenet", "co-seg mIoU (daenet)")):
             if isinstance(gt.get(key), float):
-                lines.append(f"{'procedural-gt ' + label:<28} {gt[key]:.6g}")
+                lines.append(f"{'procedural-gt ' + label:<40} {gt[key]:.6g}")
     return "\n".join(lines) if lines else "no scalar metrics yet"

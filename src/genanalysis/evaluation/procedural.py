@@ -8,8 +8,11 @@ exact mesh (its face gives the part instance), carried to the target by the part
 local coordinates (:func:`~genanalysis.procedural.true_correspondence`, projected
 onto the target instance's visible faces) and normalised in the target's frame.
 Scores are those of :func:`~genanalysis.evaluation.procedural_gt.procedural_gt`,
-pooled over pairs; the exported per-face part labels are scored against the exact
-face labels with ``coseg-vote`` and ``coseg-daenet``.
+pooled over pairs. Beside each error stands frame-nn's, the baseline that learns nothing: each
+source sample matched to the nearest target analysis sample in the normalised frame
+(``frame_nn_error``; ``closer_fraction``: how often our point is the closer one;
+``worse_than_frame_nn``: the pairs where our mean error is the larger). The exported per-face
+part labels are scored against the exact face labels with ``coseg-vote`` and ``coseg-daenet``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Any
 
 import igl
 import numpy as np
+from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from genanalysis.config import Config
@@ -66,6 +70,7 @@ def true_matches(source_shape, source_record: dict, target_shape, target_record:
 
 def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``procedural-gt`` of every match in the workspace, plus co-seg mIoU of the exported face labels."""
+    from genanalysis.analysis.stage import read_analysis
     from genanalysis.evaluation.coseg import coseg_daenet, coseg_vote
     from genanalysis.evaluation.procedural_gt import pool_procedural, procedural_gt
     from genanalysis.matching.stage import read_match
@@ -82,7 +87,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
         if records[i].get("format") != "procedural":
             shape(i)
     pairs = [(a, b) for a in records for b in records if a != b and ws.match(a, b).exists()]
-    per_pair, results, failed = {}, [], {}
+    per_pair, results, baselines, failed = {}, [], [], {}
     for a, b in tqdm(pairs, desc="procedural-gt", disable=not pairs):
         try:
             mt = read_match(ws, a, b)
@@ -90,19 +95,29 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
             c_t, s_t = _frame(records[b])
             target = (np.asarray(shape(b).vertices, np.float64) - c_t) * s_t
             res = procedural_gt(mt["target_points"], true, mt["weight"], target)
+            samples = np.asarray(read_analysis(ws, b)["points"], np.float64)
+            nearest = samples[cKDTree(samples).query(np.asarray(mt["source_points"], np.float64))[1]]
+            base = procedural_gt(nearest, true, np.ones(len(nearest)), target)
         except GenAnalysisError as err:
             failed[f"{a}:{b}"] = str(err)
             continue
         results.append(res)
-        per_pair[f"{a}:{b}"] = {"mean_error": res.mean_error, "confident_shared": res.confident_shared,
+        baselines.append(base)
+        per_pair[f"{a}:{b}"] = {"mean_error": res.mean_error, "frame_nn_error": base.mean_error,
+                                "confident_shared": res.confident_shared,
                                 "confident_absent": res.confident_absent, "n_shared": res.n_shared,
                                 "n_absent": res.n_absent}
     entry: dict[str, Any] = {"protocol": "procedural-gt", "frame": "normalised, error / target bounding diagonal",
                              "pairs": len(results), "per_pair": per_pair, "failed": failed}
     if results:
         pooled = pool_procedural(results)
-        entry.update(mean_error=pooled.mean_error, confident_shared=pooled.confident_shared,
-                     confident_absent=pooled.confident_absent, n_shared=pooled.n_shared, n_absent=pooled.n_absent)
+        ours, theirs = pooled.errors, pool_procedural(baselines).errors
+        shared = ~np.isnan(ours)
+        entry.update(mean_error=pooled.mean_error, frame_nn_error=pool_procedural(baselines).mean_error,
+                     closer_fraction=float(np.mean(ours[shared] < theirs[shared])) if shared.any() else None,
+                     worse_than_frame_nn=sorted(k for k, v in per_pair.items() if v["mean_error"] > v["frame_nn_error"]),
+                     confident_shared=pooled.confident_shared, confident_absent=pooled.confident_absent,
+                     n_shared=pooled.n_shared, n_absent=pooled.n_absent)
     # co-segmentation of the exported per-face labels against the exact face labels
     by_cat: dict[str, tuple[list, list]] = {}
     for i, rec in records.items():
