@@ -34,6 +34,7 @@ def parser(doc: str) -> argparse.ArgumentParser:
     p.add_argument("--limit", type=int, help="at most N shapes per collection (a quick end-to-end check)")
     p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="config override (repeatable)")
+    p.add_argument("--device", help="torch device of every stage (default: the preset's, cpu)")
     p.add_argument("--quiet", action="store_true", help="only the tables")
     return p
 
@@ -57,6 +58,8 @@ def variant_config(base: Config, variant: str) -> Config:
 
 def base_config(args: argparse.Namespace) -> Config:
     cfg = apply_overrides(preset(args.preset), args.set)
+    if getattr(args, "device", None):
+        cfg.device = args.device
     if args.preset == "tiny":  # a few-step generator: analyse detached blobs, accept rough projections
         cfg = apply_overrides(cfg, [s for s in ("analysis.max_components=20", "match.max_residual=1.0")
                                     if s.split("=")[0] not in " ".join(args.set or [])])
@@ -77,7 +80,13 @@ def run_collection(data: Path, out: Path, name: str, args: argparse.Namespace,
             shutil.copytree(full, ws.root, ignore=shutil.ignore_patterns("metrics.json", "segmentation"))
         t0 = time.perf_counter()
         log(f"== {name} / {variant} ({cfg.preset}) -> {ws.root}")
-        run_pipeline(str(data), ws.root, cfg, log=log)
+        try:
+            run_pipeline(str(data), ws.root, cfg, log=log)
+        except GenAnalysisError as err:  # the table reports the collection; the other variants still run
+            print(f"{name}/{variant}: stopped: {err}")
+            results[variant] = {"metrics": {}, "train": None, "test": None, "failed": str(err),
+                                "seconds": time.perf_counter() - t0}
+            continue
         for protocol, gt in protocols:
             try:
                 evaluate_stage(ws, cfg, protocol=protocol, gt=gt)

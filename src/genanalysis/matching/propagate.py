@@ -145,7 +145,8 @@ def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, sourc
         op = aaap_operator(sdf, zk, p, k, mu_r, mu_s, model, penalty)
         v = (znext - zk).detach().cpu().double().numpy()
         predicted = p + op.M @ v
-        normals = sdf_gradients(sdf, torch.as_tensor(predicted, dtype=z0.dtype), znext, with_grad_z=False).grad_x
+        normals = sdf_gradients(sdf, torch.as_tensor(predicted, dtype=z0.dtype, device=z0.device), znext,
+                                with_grad_z=False).grad_x
         nbhd = knn_neighborhoods(predicted, normals.cpu().double().numpy(), k)
         matrices = aaap_matrices(predicted, nbhd, mu_r, mu_s, model, penalty)
         proj = project_jointly(sdf, znext, predicted, matrices, tol, max_projection_iterations)
