@@ -412,10 +412,11 @@ def _cpu() -> Config:
         # 1e-4 lowers the non-affine fraction as much as 1e-3 (0.156 vs 0.159, NR 0.192) at a third of the
         # Chamfer cost (6.6e-3 vs 17.8e-3, NR 2.9e-3) and with lower correspondence error (bench/regularizer.py)
         regularizer=RegularizerConfig(every=2, normalize="displacement", weight=1e-4),
-        # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays well inside 15 min
-        # on a shared 2-core CPU (bench/stages.py; Stage III dominates: pairs x steps operator builds)
+        # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays inside 10 min on a
+        # 2-core CPU. Stage III takes the paper's K = 5 intermediate shapes: on the README run K = 2 / 5 / 10
+        # gave correspondence error 0.068 / 0.051 / 0.039 (frame-nn 0.039) at 55 / 88 / 158 s for 76 pairs
         analysis=AnalysisConfig(num_points=500, num_fields=16),
-        match=MatchConfig(num_steps=2, neighbours=5),
+        match=MatchConfig(num_steps=5, neighbours=5),
     )
 
 
