@@ -83,3 +83,21 @@ def test_run_bad_override(tmp_path, capsys):
 def test_stage_iv_mapping_settings_are_validated(item, message):
     with pytest.raises(ConfigError, match=message):
         apply_overrides(preset("tiny"), [item])
+
+
+def test_version_and_workspace_flag_of_report_and_render(tmp_path, capsys):
+    from genanalysis import __version__
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.strip() == f"genanalysis {__version__}"
+    missing = str(tmp_path / "nowhere")
+    for argv in (["report", missing], ["report", "--workspace", missing],
+                 ["render", "--workspace", missing, "--shape", "a", "--what", "labels", "--out", str(tmp_path / "a.png")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "nowhere" in err and "Traceback" not in err, (argv, err)
+    assert main(["report", missing, "--workspace", str(tmp_path / "other")]) == 2
+    assert "two different workspaces" in capsys.readouterr().err
+    assert main(["report"]) == 2
+    assert "--workspace" in capsys.readouterr().err

@@ -13,7 +13,8 @@ import os
 import sys
 from pathlib import Path
 
-from genanalysis.errors import GenAnalysisError
+from genanalysis import __version__
+from genanalysis.errors import ConfigError, GenAnalysisError
 
 
 # --------------------------------------------------------------------- helpers
@@ -245,6 +246,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from genanalysis.viz.report import report_stage
 
+    _workspace_of(args)
     result = report_stage(args.workspace, out=args.out, compare=args.compare, shape=args.shape,
                           sample=args.sample, max_shapes=args.max_shapes, size=args.size)
     print(f"wrote {result.index} ({len(result.sections)} sections, {result.images} images, "
@@ -255,6 +257,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     from genanalysis.viz.figures import render_stage
 
+    _workspace_of(args)
     path = render_stage(args.workspace, args.shape, args.what, args.out, target=args.target,
                         index=args.index, size=args.size)
     print(f"wrote {path}")
@@ -262,8 +265,24 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- parser
+def _add_workspace_positional(p: argparse.ArgumentParser) -> None:
+    """``--workspace WS`` like every other command, the positional WS kept as an alias."""
+    p.add_argument("workspace_positional", nargs="?", metavar="WS", help="the workspace (same as --workspace)")
+    p.add_argument("--workspace", metavar="WS", help="the workspace")
+
+
+def _workspace_of(args: argparse.Namespace) -> None:
+    given = [w for w in (args.workspace_positional, args.workspace) if w]
+    if not given:
+        raise ConfigError("give the workspace: --workspace WS")
+    if len(given) == 2 and given[0] != given[1]:
+        raise ConfigError(f"two different workspaces given: {given[0]} and {given[1]}")
+    args.workspace = given[0]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="genanalysis", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"genanalysis {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("info", help="detect the format of a file or dataset folder and summarise it")
@@ -398,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("report", help="write a self-contained HTML report of a workspace (WS/report/)")
-    p.add_argument("workspace", metavar="WS")
+    _add_workspace_positional(p)
     p.add_argument("--out", metavar="DIR", help="report folder (default: WS/report)")
     p.add_argument("--compare", metavar="WS_NR", help="workspace trained without the regulariser, to compare")
     p.add_argument("--shape", help="shape of the vector-field section (default: the first analysed)")
@@ -408,7 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("render", help="one PNG of one shape's stage output")
-    p.add_argument("workspace", metavar="WS")
+    _add_workspace_positional(p)
     p.add_argument("--shape", required=True, metavar="ID")
     p.add_argument("--what", required=True, choices=["labels", "weights", "field", "recon", "distance"])
     p.add_argument("--out", required=True, metavar="FILE.png")
