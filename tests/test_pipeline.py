@@ -77,6 +77,9 @@ def test_run_bad_override(tmp_path, capsys):
 @pytest.mark.parametrize("item, message", [
     ("segment.embedding_columns=0", "embedding_columns"),
     ("segment.min_parts=1", "min_parts"),
+    ("segment.num_oversegments=-3", "num_oversegments"),
+    ("match.num_steps=-1", "num_steps"),
+    ("device=\"banana\"", "device"),
     ("segment.input_smoothness=-1", "input_smoothness"),
     ("segment.input_mapping=\"nearest\"", "input_mapping"),
 ])
@@ -101,3 +104,11 @@ def test_version_and_workspace_flag_of_report_and_render(tmp_path, capsys):
     assert "two different workspaces" in capsys.readouterr().err
     assert main(["report"]) == 2
     assert "--workspace" in capsys.readouterr().err
+
+
+def test_an_invalid_device_is_refused_before_anything_is_written(tmp_path, capsys):
+    root = tmp_path / "ws"
+    assert main(["run", "--data", "builtin:chair:2", "--workspace", str(root), "--preset", "tiny",
+                 "--device", "banana"]) == 2
+    assert "'device' must be cpu, cuda or cuda:<index>" in capsys.readouterr().err
+    assert not root.exists()

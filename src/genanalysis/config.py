@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -365,10 +366,17 @@ def _check_positive(cfg: Config) -> None:
         "train.shapes_per_batch": cfg.train.shapes_per_batch,
         "train.samples_per_shape": cfg.train.samples_per_shape,
         "reconstruct.resolution": cfg.reconstruct.resolution,
+        "analysis.num_points": cfg.analysis.num_points,
+        "segment.num_oversegments": cfg.segment.num_oversegments,
+        "segment.max_parts": cfg.segment.max_parts,
     }
     for key, value in checks.items():
         if value <= 0:
             raise ConfigError(f"{key!r} must be positive, got {value!r}")
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.device)):
+        raise ConfigError(f"'device' must be cpu, cuda or cuda:<index>, got {cfg.device!r}")
+    if cfg.match.num_steps < 0:
+        raise ConfigError(f"'match.num_steps' must be >= 0, got {cfg.match.num_steps!r}")
     if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:
         raise ConfigError(f"'segment.embedding_columns' must be >= 1 or null, got {cfg.segment.embedding_columns!r}")
     if cfg.segment.min_parts < 2:
