@@ -281,3 +281,18 @@ def test_workspace_that_is_a_file_is_refused(meshes, tmp_path):
     with pytest.raises(WorkspaceError, match="is not a folder"):
         prepare_stage(str(folder), ws, _cfg(), progress=False)
     assert ws.read_text() == "not a folder"
+
+
+def test_a_workspace_made_from_a_relative_path_reads_from_any_directory(tmp_path, monkeypatch):
+    from genanalysis.segmentation.stage import read_input_shape
+    from genanalysis.workspace import Workspace
+
+    (tmp_path / "here").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "here")
+    prepare_stage("builtin:chair:2", "ws", preset("tiny"))
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    records = Workspace(tmp_path / "here" / "ws").read_shapes()
+    for record in records:
+        assert all(Path(v).is_absolute() for v in record["files"].values())
+        assert len(read_input_shape(record).faces) == record["num_faces"]

@@ -122,7 +122,8 @@ def _record(entry: Any, shape: Shape, prepared: PreparedShape) -> dict[str, Any]
         "split": None,
         "official_split": entry.split,
         "key": getattr(entry, "key", None),
-        "files": {k: str(v) for k, v in (getattr(entry, "files", None) or {}).items()},
+        # absolute, so the workspace works from any working directory
+        "files": {k: str(Path(v).resolve()) for k, v in (getattr(entry, "files", None) or {}).items()},
         "center": [float(c) for c in prepared.norm.center],
         "scale": float(prepared.norm.scale),
         "kind": "mesh" if shape.is_mesh else "pointcloud",
