@@ -100,3 +100,15 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
     assert rows["product"]["chair"] == rows["product"]["mean"]
     # a sample's own true part mapped back can only lose what the mapping loses: it beats k-means here
     assert rows["samples"]["mean"] > rows["trivial k-means"]["mean"]
+    # the No-TanAnal ablation's over-segments are made from its own cue, not read from the workspace
+    from genanalysis.evaluation.ladder import _Collection
+    from genanalysis.pipeline import apply_overrides
+    from genanalysis.segmentation.overseg import oversegment
+    from genanalysis.segmentation.stage import shape_distance
+
+    ablated = apply_overrides(cfg, ["segment.tangent_cue=false"])
+    col = _Collection(Workspace(root), ablated)
+    for a, seg in zip(col.analyses, col.segments):
+        m = min(cfg.segment.num_oversegments, len(a["points"]))
+        expected = oversegment(shape_distance(a, False), a["points"], m, k=cfg.analysis.k)
+        np.testing.assert_array_equal(seg, expected)

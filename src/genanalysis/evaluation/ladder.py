@@ -146,10 +146,13 @@ class _Collection:
         sc = cfg.segment
         self.distances = [shape_distance(a, sc.tangent_cue) for a in self.analyses]
         self.segments = []
+        made = ws.read_config() if ws.config_json.exists() else None
+        # the stored over-segments are reused only when made with the same cue and graph
+        reuse = made is not None and (made.segment.tangent_cue, made.analysis.k) == (sc.tangent_cue, cfg.analysis.k)
         for shape_id, a, D in zip(self.ids, self.analyses, self.distances):
             m = min(sc.num_oversegments, len(a["points"]))
             path = ws.segmentation_overseg(shape_id)
-            seg = np.load(path) if path.exists() else None
+            seg = np.load(path) if reuse and path.exists() else None
             if seg is None or seg.shape != (len(a["points"]),) or seg.max() + 1 != m:
                 seg = oversegment(D, a["points"], m, k=cfg.analysis.k)
             self.segments.append(seg)
