@@ -84,7 +84,7 @@ def run_collection(data: Path, out: Path, name: str, args: argparse.Namespace,
             run_pipeline(str(data), ws.root, cfg, log=log)
         except GenAnalysisError as err:  # the table reports the collection; the other variants still run
             print(f"{name}/{variant}: stopped: {err}")
-            results[variant] = {"metrics": {}, "train": None, "test": None, "failed": str(err),
+            results[variant] = {"metrics": {}, "train": None, "test": None, "note": f"stopped: {err.problem}",
                                 "seconds": time.perf_counter() - t0}
             continue
         for protocol, gt in protocols:

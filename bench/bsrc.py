@@ -39,7 +39,7 @@ def main() -> None:
             rows.append({"category": cat, "variant": variant, "preset": args.preset, "objects": res["train"],
                          "test": res["test"], "pairs": len(entry.get("per_pair", {})),
                          "region mIoU": rb.metric(entry), "frame-nn": rb.metric(entry, "baseline"),
-                         "minutes": res["seconds"] / 60})
+                         "minutes": res["seconds"] / 60, "note": res.get("note", "")})
     rb.print_table("region-transfer-bsrc (IoU x 100; objects = shapes the generator was trained on)", rows)
 
 

@@ -54,7 +54,8 @@ def main() -> None:
                          "test": res["test"], "coseg-vote": rb.metric(m.get("coseg-vote")),
                          "coseg-daenet": rb.metric(m.get("coseg-daenet")),
                          "transfer (5-shot)": rb.metric(lt), "frame-nn": rb.metric(lt, "baseline"),
-                         "CD x1e3": rb.metric(m.get("chamfer-l2"), scale=1e3), "minutes": res["seconds"] / 60})
+                         "CD x1e3": rb.metric(m.get("chamfer-l2"), scale=1e3), "minutes": res["seconds"] / 60,
+                         "note": res.get("note", "")})
     rb.print_table("COSEG MeshCNN (mIoU x 100; train/test = shapes in the generator's train and test splits)", rows,
                    floatfmt={"CD x1e3": ".3f"} | {k: ".1f" for k in ("coseg-vote", "coseg-daenet",
                                                                      "transfer (5-shot)", "frame-nn", "minutes")})

@@ -114,7 +114,7 @@ def main() -> None:
                          "paper transfer": paper_lt[1] if variant == "NR" else paper_lt[0] if variant == "full" else None,
                          "CD x1e3": rb.metric(m.get("chamfer-l2"), scale=1e3),
                          "paper CD": CHAMFER_PAPER.get(cat) if variant == "full" else None,
-                         "minutes": res["seconds"] / 60})
+                         "minutes": res["seconds"] / 60, "note": res.get("note", "")})
     fmt = {k: ".1f" for k in ("coseg-daenet", "coseg-vote", "paper coseg", "transfer", "frame-nn", "paper transfer",
                               "minutes")} | {"CD x1e3": ".3f", "paper CD": ".3f"}
     rb.print_table("ShapeNetPart (mIoU x 100, CD x 1e3; train/test = the generator's split sizes; paper: DESIGN §9, "
