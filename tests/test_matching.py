@@ -79,3 +79,22 @@ def test_bad_codes(family, source):
         match_shapes(family.sdf, z0, torch.zeros(4, dtype=torch.float64), p0)
     with pytest.raises(InputError):
         match_shapes(family.sdf, z0, z0, p0[:, :2])
+
+
+def test_round_trip_fallback_replaces_exactly_the_points_that_do_not_come_back():
+    from genanalysis.matching.stage import round_trip_fallback
+
+    A = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    B = A + 0.01  # frame-nn of A[i] is B[i]
+    forward = {"source_points": A, "nearest": np.array([0, 1, 2, 3]), "target_points": A + 5.0,
+               "weight": np.array([0.9, 0.8, 0.7, 0.6])}
+    backward = {"nearest": np.array([0, 1, 3, 2])}  # 2 -> 2 -> 3 and 3 -> 3 -> 2 miss by sqrt(2)
+    out = round_trip_fallback(A, B, forward, backward, tol=1.0)
+    np.testing.assert_array_equal(out["replaced"], [False, False, True, True])
+    np.testing.assert_array_equal(out["target_points"][:2], A[:2] + 5.0)
+    np.testing.assert_array_equal(out["target_points"][2:], B[2:])
+    np.testing.assert_array_equal(out["nearest"], [0, 1, 2, 3])
+    np.testing.assert_array_equal(out["weight"], forward["weight"])
+    assert not round_trip_fallback(A, B, forward, backward, tol=1.5)["replaced"].any()  # sqrt(2) < 1.5
+    with pytest.raises(InputError, match="do not fit"):
+        round_trip_fallback(A, B[:3], forward, backward, tol=1.0)

@@ -360,6 +360,27 @@ def test_procedural_gt_scores_frame_nn_beside_ours(ws, tmp_path):
     assert 0 <= entry["closer_fraction"] < 1 and np.isfinite(entry["frame_nn_error"])
 
 
+def test_round_trip_tol_swaps_in_frame_nn_where_the_match_back_misses(ws):
+    from genanalysis.matching.stage import read_correspondence
+
+    names = {p.stem for p in ws.matches_dir.glob("*.npz")}
+    a, b = next(n.split("__") for n in sorted(names) if "__".join(n.split("__")[::-1]) in names)
+    plain, raw = read_correspondence(ws, a, b), read_match(ws, a, b)
+    np.testing.assert_array_equal(plain["nearest"], raw["nearest"])
+    assert not plain["replaced"].any()
+    swapped = read_correspondence(ws, a, b, round_trip_tol=0.0)
+    samples_a, samples_b = read_analysis(ws, a)["points"], read_analysis(ws, b)["points"]
+    back = read_match(ws, b, a)["nearest"][raw["nearest"]]
+    np.testing.assert_array_equal(swapped["replaced"], back != np.arange(len(samples_a)))
+    frame = cKDTree(samples_b).query(samples_a)[1]
+    np.testing.assert_array_equal(swapped["nearest"][swapped["replaced"]], frame[swapped["replaced"]])
+    np.testing.assert_array_equal(swapped["nearest"][~swapped["replaced"]], raw["nearest"][~swapped["replaced"]])
+    # the protocol and Stage IV read matches through it
+    cfg = apply_overrides(_cfg(), ["match.round_trip_tol=0.0"])
+    entry = evaluate_stage(ws, cfg, protocol="procedural-gt")
+    assert np.isfinite(entry["mean_error"])
+
+
 def test_coseg_protocol_counts_a_wrong_labelling(ws, tmp_path):
     cws = _copy(ws, tmp_path)
     for r in cws.read_shapes():  # a single part everywhere

@@ -212,6 +212,11 @@ class MatchConfig:
     """A pair where a smaller fraction of the points reaches the target is skipped."""
     min_weight: float = 1e-3
     """A pair whose mean weight is below this has no overlap (skipped)."""
+    round_trip_tol: float | None = None
+    """None: Stage III's correspondences as the paper makes them. A distance (normalised frame, e.g.
+    0.1): where the match back (target -> source) exists, a source sample whose round trip lands
+    farther than this from where it started takes the nearest target sample in the common frame
+    (frame-nn) instead; used by Stage IV, transfer and procedural-gt (README)."""
 
 
 @dataclass
@@ -375,6 +380,8 @@ def _check_positive(cfg: Config) -> None:
             raise ConfigError(f"{key!r} must be positive, got {value!r}")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.device)):
         raise ConfigError(f"'device' must be cpu, cuda or cuda:<index>, got {cfg.device!r}")
+    if cfg.match.round_trip_tol is not None and not cfg.match.round_trip_tol >= 0:
+        raise ConfigError(f"'match.round_trip_tol' must be >= 0 or null, got {cfg.match.round_trip_tol!r}")
     if cfg.match.num_steps < 0:
         raise ConfigError(f"'match.num_steps' must be >= 0, got {cfg.match.num_steps!r}")
     if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:

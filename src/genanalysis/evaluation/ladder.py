@@ -31,7 +31,7 @@ from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config
 from genanalysis.errors import InputError
 from genanalysis.evaluation.coseg import category_mean, coseg_vote
-from genanalysis.matching.stage import match_purpose, read_match
+from genanalysis.matching.stage import match_purpose, read_correspondence
 from genanalysis.segmentation.affinity import Correspondence
 from genanalysis.segmentation.cosegment import cosegment
 from genanalysis.segmentation.overseg import oversegment
@@ -210,7 +210,7 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
                                                  col.truth[b]) for a, b in col.pairs},
         "frame-nn": {(a, b): frame_nn_correspondence(analyses[a]["points"], analyses[b]["points"])
                      for a, b in col.pairs},
-        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b]) for a, b in col.pairs},
+        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b], cfg.match.round_trip_tol) for a, b in col.pairs},
     }
     for name, corr in matches.items():
         labels, used = col.stage4(corr, K)
@@ -226,6 +226,6 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
     return rows
 
 
-def _stage3(ws: Workspace, a: str, b: str) -> Correspondence:
-    mt = read_match(ws, a, b)
+def _stage3(ws: Workspace, a: str, b: str, round_trip_tol: float | None = None) -> Correspondence:
+    mt = read_correspondence(ws, a, b, round_trip_tol)
     return Correspondence(np.asarray(mt["nearest"], np.int64), np.asarray(mt["weight"], np.float64))

@@ -73,7 +73,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
     from genanalysis.analysis.stage import read_analysis
     from genanalysis.evaluation.coseg import coseg_daenet, coseg_vote
     from genanalysis.evaluation.procedural_gt import pool_procedural, procedural_gt
-    from genanalysis.matching.stage import read_match
+    from genanalysis.matching.stage import read_correspondence
 
     records = {str(r["id"]): r for r in ws.read_shapes()}
     shapes: dict[str, Any] = {}
@@ -90,7 +90,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
     per_pair, results, baselines, failed = {}, [], [], {}
     for a, b in tqdm(pairs, desc="procedural-gt", disable=not pairs):
         try:
-            mt = read_match(ws, a, b)
+            mt = read_correspondence(ws, a, b, cfg.match.round_trip_tol)
             true = true_matches(shape(a), records[a], shape(b), records[b], mt["source_points"])
             c_t, s_t = _frame(records[b])
             target = (np.asarray(shape(b).vertices, np.float64) - c_t) * s_t

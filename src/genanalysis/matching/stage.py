@@ -163,6 +163,69 @@ def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]
         raise WorkspaceError(f"unreadable match ({err})", path) from None
 
 
+def round_trip_fallback(source_samples: np.ndarray, target_samples: np.ndarray, forward: dict[str, np.ndarray],
+                        backward: dict[str, np.ndarray], tol: float) -> dict[str, np.ndarray]:
+    """Source samples whose round trip a -> b -> a misses take frame-nn's point (``match.round_trip_tol``).
+
+    A departure from the paper: the round trip of source sample i is the source sample that the
+    backward match assigns to i's forward nearest target sample; where it lands farther than
+    ``tol`` (normalised frame) from i, the forward match is replaced by the nearest target
+    sample in the common frame. Such points keep their weight.
+
+    Parameters
+    ----------
+    source_samples : (n_a, 3), target_samples : (n_b, 3) analysis samples, normalised frames.
+    forward, backward : match arrays a -> b and b -> a (``nearest``; forward also
+        ``source_points``, ``target_points``, ``weight``).
+    tol : float >= 0.
+
+    Returns
+    -------
+    dict with ``source_points`` (n_a, 3), ``target_points`` (n_a, 3), ``nearest`` (n_a,) int64,
+    ``weight`` (n_a,) and ``replaced`` (n_a,) bool.
+    """
+    A = np.asarray(source_samples, np.float64)
+    B = np.asarray(target_samples, np.float64)
+    f = np.asarray(forward["nearest"], np.int64)
+    g = np.asarray(backward["nearest"], np.int64)
+    if f.shape != (len(A),) or g.shape != (len(B),) or (f.size and f.max() >= len(B)) or (g.size and g.max() >= len(A)):
+        raise InputError(f"matches do not fit the samples ({f.shape} / {g.shape} for {len(A)} / {len(B)} samples)")
+    replaced = np.linalg.norm(A - A[g[f]], axis=1) > tol
+    nearest = f.copy()
+    points = np.asarray(forward["target_points"], np.float64).copy()
+    if replaced.any():
+        frame = cKDTree(B).query(A[replaced])[1].astype(np.int64)
+        nearest[replaced] = frame
+        points[replaced] = B[frame]
+    return {"source_points": np.asarray(forward["source_points"], np.float64), "target_points": points,
+            "nearest": nearest, "weight": np.asarray(forward["weight"], np.float64), "replaced": replaced}
+
+
+def read_correspondence(ws: Workspace, source: str, target: str, round_trip_tol: float | None = None
+                        ) -> dict[str, np.ndarray]:
+    """``source_points``, ``target_points``, ``nearest``, ``weight`` and ``replaced`` of the match source -> target.
+
+    With ``round_trip_tol`` (``match.round_trip_tol``) and a match target -> source in the
+    workspace, points whose round trip misses take frame-nn's point (:func:`round_trip_fallback`);
+    otherwise, and by default, Stage III's match as it is (``replaced`` all False).
+    """
+    forward = read_match(ws, source, target)
+    if round_trip_tol is not None and ws.match(target, source).exists():
+        from genanalysis.analysis.stage import read_analysis
+
+        path = ws.match(source, target)
+        try:
+            return round_trip_fallback(read_analysis(ws, source)["points"], read_analysis(ws, target)["points"],
+                                       forward, read_match(ws, target, source), round_trip_tol)
+        except InputError as err:
+            raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", path) from None
+    return {"source_points": np.asarray(forward["source_points"], np.float64),
+            "target_points": np.asarray(forward["target_points"], np.float64),
+            "nearest": np.asarray(forward["nearest"], np.int64),
+            "weight": np.asarray(forward["weight"], np.float64),
+            "replaced": np.zeros(len(forward["nearest"]), bool)}
+
+
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,
                 shard: tuple[int, int] = (0, 1), force: bool = False, purpose: str = "match") -> dict[str, Any]:
     """Write WS/matches/<src>__<tgt>.npz for ``pairs`` (default: latent-space neighbours of analysed shapes).

@@ -77,7 +77,8 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     sc = cfg.segment
     return cosegment_options(cfg) | {"num_oversegments": sc.num_oversegments, "tangent_cue": sc.tangent_cue,
                                      "requested_parts": num_parts, "input_mapping": sc.input_mapping,
-                                     "input_smoothness": sc.input_smoothness}
+                                     "input_smoothness": sc.input_smoothness,
+                                     "round_trip_tol": cfg.match.round_trip_tol}
 
 
 def cosegment_options(cfg: Config) -> dict[str, Any]:
@@ -107,7 +108,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     ConfigError when ``num_parts`` exceeds what the collection allows (nothing is written).
     """
     from genanalysis.analysis.stage import read_analysis
-    from genanalysis.matching.stage import match_purpose, read_match
+    from genanalysis.matching.stage import match_purpose, read_correspondence
     from genanalysis.segmentation.affinity import Correspondence
     from genanalysis.segmentation.cosegment import cosegment
     from genanalysis.segmentation.overseg import oversegment
@@ -162,7 +163,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     index = {i: s for s, i in enumerate(ids)}
     correspondences = {}
     for a, b in linked:
-        mt = read_match(ws, a, b)
+        mt = read_correspondence(ws, a, b, cfg.match.round_trip_tol)
         nearest = np.asarray(mt["nearest"], np.int64)
         if nearest.shape != (counts[index[a]],) or (nearest.size and nearest.max() >= counts[index[b]]):
             tqdm.write(f"genanalysis: ignored {ws.match(a, b)}: it does not fit the current analyses")
