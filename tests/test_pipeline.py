@@ -112,3 +112,10 @@ def test_an_invalid_device_is_refused_before_anything_is_written(tmp_path, capsy
                  "--device", "banana"]) == 2
     assert "'device' must be cpu, cuda or cuda:<index>" in capsys.readouterr().err
     assert not root.exists()
+
+
+@pytest.mark.parametrize("command", ["evaluate", "segment", "match", "analyze"])
+def test_every_config_command_takes_set(tmp_path, capsys, command):
+    assert main([command, "--workspace", str(tmp_path / "ws"), "--set", "segment.bogus=1"]) == 2
+    assert "unknown key 'segment.bogus'" in capsys.readouterr().err
+    assert not (tmp_path / "ws").exists()

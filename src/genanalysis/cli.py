@@ -33,7 +33,9 @@ def _resolve_config(args: argparse.Namespace, ws_path: str | Path | None):
         cfg = preset("cpu")
     if getattr(args, "device", None):
         cfg.device = args.device
-    return cfg.validate()
+    from genanalysis.pipeline import apply_overrides
+
+    return apply_overrides(cfg.validate(), getattr(args, "set", None))
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -41,6 +43,8 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--config", metavar="FILE", help="JSON config (partial configs are completed from their preset)")
     g.add_argument("--preset", choices=["tiny", "cpu", "paper"], help="named preset")
     p.add_argument("--device", help="torch device, e.g. cpu, cuda, cuda:1 (default: the config's)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a config value, e.g. segment.tangent_cue=false (repeatable)")
 
 
 def _add_shard_args(p: argparse.ArgumentParser) -> None:
@@ -231,9 +235,9 @@ def cmd_transfer_attribute(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from genanalysis.pipeline import apply_overrides, run_pipeline, summarize_metrics
+    from genanalysis.pipeline import run_pipeline, summarize_metrics
 
-    cfg = apply_overrides(_resolve_config(args, args.workspace), args.set)
+    cfg = _resolve_config(args, args.workspace)
     results = run_pipeline(args.data, args.workspace, cfg, force=args.force)
     print(summarize_metrics(args.workspace))
     # Skipped shapes or pairs were reported one line each; the collection run itself completed.
@@ -411,8 +415,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="dataset folder or builtin:<family>[:<count>]")
     p.add_argument("--workspace", required=True)
     p.add_argument("--force", action="store_true", help="redo every stage")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a config value, e.g. segment.tangent_cue=false (repeatable)")
     _add_config_args(p)
     p.set_defaults(func=cmd_run)
 
