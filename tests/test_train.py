@@ -297,3 +297,29 @@ def test_ddp_two_cpu_processes_keep_identical_weights(tmp_path):
     assert [int(r["step"]) for r in read_log(Workspace(ws.root))] == list(range(1, 7))
     with pytest.raises(WorkspaceError, match="made by 2 processes"):
         train_stage(ws, tiny(steps=8, checkpoint_every=3), resume=True)
+
+
+def test_training_is_never_lost_nor_mixed(tmp_path, capsys):
+    ws = make_workspace(tmp_path / "ws")
+    cfg = tiny(steps=10, checkpoint_every=5)
+    train_stage(ws, cfg)
+    assert {p.name for p in ws.checkpoints_dir.glob("*.pt")} == {"step_5.pt", "step_10.pt", "last.pt"}
+    before = ws.last_checkpoint.read_bytes()
+    # a second run without --resume or --force refuses and leaves everything as it was
+    with pytest.raises(WorkspaceError, match="--resume.*--force"):
+        train_stage(ws, cfg)
+    assert ws.last_checkpoint.read_bytes() == before
+    # last.pt gone and step_10.pt damaged: resume from the newest step file that loads, and say so
+    ws.last_checkpoint.unlink()
+    ws.checkpoint(10).write_bytes(ws.checkpoint(10).read_bytes()[:100])
+    assert train_stage(ws, tiny(steps=15, checkpoint_every=5), resume=True)["step"] == 15
+    assert "resuming from step_5.pt (step 5)" in capsys.readouterr().out
+    assert load_checkpoint(ws.last_checkpoint, cfg)["step"] == 15
+    # --force starts again and removes the old run's checkpoints first
+    train_stage(ws, tiny(steps=4, checkpoint_every=4), force=True)
+    assert {p.name for p in ws.checkpoints_dir.glob("*.pt")} == {"step_4.pt", "last.pt"}
+    # nothing loads: one error naming the folder
+    for path in ws.checkpoints_dir.glob("*.pt"):
+        path.write_bytes(b"junk")
+    with pytest.raises(WorkspaceError, match="no checkpoint loads"):
+        train_stage(ws, cfg, resume=True)

@@ -89,7 +89,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from genanalysis.model.train import train_stage
 
     cfg = _resolve_config(args, args.workspace)
-    report = train_stage(args.workspace, cfg, max_steps=args.max_steps, resume=args.resume)
+    report = train_stage(args.workspace, cfg, max_steps=args.max_steps, resume=args.resume, force=args.force)
     losses = report.get("losses") or {}
     if report.get("rank", 0) == 0:
         print(f"trained to step {report['step']} (data loss {float(losses.get('data', float('nan'))):.3e}); "
@@ -315,7 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workspace", required=True)
     _add_config_args(p)
     p.add_argument("--max-steps", type=int, help="stop after this many steps in total")
-    p.add_argument("--resume", action="store_true", help="continue from WS/checkpoints/last.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from WS/checkpoints/last.pt (or the newest step_<k>.pt that loads)")
+    p.add_argument("--force", action="store_true", help="train from step 0, removing the checkpoints already there")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("fit", help="fit latent codes of shapes with the weights frozen")

@@ -59,12 +59,16 @@ def apply_overrides(cfg: Config, items: list[str] | None) -> Config:
 
 
 def _training_done(ws: Workspace, cfg: Config) -> bool:
+    """last.pt loads and has reached train.steps (a damaged or missing one is trained on)."""
+    from genanalysis.errors import WorkspaceError
+    from genanalysis.model.checkpoint import load_checkpoint  # torch: loaded only when a stage runs
+
     if not ws.last_checkpoint.exists():
         return False
-    import torch
-
-    state = torch.load(ws.last_checkpoint, map_location="cpu", weights_only=False)
-    return int(state.get("step", 0)) >= cfg.train.steps
+    try:
+        return int(load_checkpoint(ws.last_checkpoint).get("step", 0)) >= cfg.train.steps
+    except WorkspaceError:
+        return False
 
 
 def _has_test_shapes(ws: Workspace) -> bool:
@@ -103,7 +107,7 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
     from genanalysis.matching.stage import match_stage
     from genanalysis.model.fit import fit_stage
     from genanalysis.model.reconstruct import reconstruct_stage
-    from genanalysis.model.train import train_stage
+    from genanalysis.model.train import train_stage, training_checkpoints
     from genanalysis.sdf.prepare import prepare_stage
     from genanalysis.segmentation.stage import export_labels, segment_stage
 
@@ -127,7 +131,8 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
         return report
 
     stage("prepare", lambda: prepare_stage(data, ws.root, cfg, force=force))
-    stage("train", lambda: train_stage(ws.root, cfg, resume=ws.last_checkpoint.exists() and not force),
+    stage("train", lambda: train_stage(ws.root, cfg, resume=bool(training_checkpoints(ws)) and not force,
+                                       force=force),
           skip=not force and _training_done(ws, cfg))
     stage("fit", lambda: fit_stage(ws.root, cfg, force=force))
     stage("tto", lambda: {"done": [tto_stage(ws.root, cfg)["checkpoint"]]},

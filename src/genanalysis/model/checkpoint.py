@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import pickle
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -47,7 +48,7 @@ def load_checkpoint(path: str | Path, cfg: Config | None = None) -> dict[str, An
         raise WorkspaceError("no checkpoint (run `genanalysis train` first)", path)
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
-    except (OSError, RuntimeError, EOFError, ValueError) as err:
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as err:
         raise WorkspaceError(f"unreadable checkpoint ({str(err).splitlines()[0]})", path) from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise WorkspaceError("not a genanalysis training checkpoint of this version", path)

@@ -151,7 +151,7 @@ def _write_log(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None = None, resume: bool = False,
-                regularizer: Regularizer | None = None) -> dict[str, Any]:
+                regularizer: Regularizer | None = None, force: bool = False) -> dict[str, Any]:
     """Train the decoder and the codes of the "train" split of a workspace.
 
     Parameters
@@ -159,7 +159,11 @@ def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None =
     ws : workspace (or its folder) with shapes.json and samples/ from ``prepare``.
     cfg : full config; ``cfg.model``, ``cfg.train``, ``cfg.regularizer``, ``cfg.device`` are used.
     max_steps : total number of steps to reach (default ``cfg.train.steps``).
-    resume : continue from ``WS/checkpoints/last.pt`` (same config and world size).
+    resume : continue from ``WS/checkpoints/last.pt`` (same config and world size), or from the
+        newest ``step_<k>.pt`` that loads when last.pt is missing or damaged.
+    force : start from step 0 although checkpoints exist (they are removed first, so the
+        checkpoints of two runs never mix); without it, or ``resume``, existing checkpoints
+        make this a WorkspaceError.
     regularizer : a callable term r to use instead of the AAAP regulariser that
         ``cfg.regularizer.enabled`` builds; applied every ``cfg.regularizer.every``
         steps from ``cfg.regularizer.start_step``, weighted by ``cfg.regularizer.weight``.
@@ -179,11 +183,42 @@ def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None =
     if total_steps <= 0:
         raise ConfigError(f"--max-steps must be positive, got {total_steps}")
     with distributed(cfg) as info:
-        return _train(ws, cfg, total_steps, resume, regularizer, info)
+        return _train(ws, cfg, total_steps, resume, regularizer, info, force)
+
+
+def training_checkpoints(ws: Workspace) -> list[Path]:
+    """last.pt (if present) and the step_<k>.pt files, newest step first."""
+    steps = []
+    for path in ws.checkpoints_dir.glob("step_*.pt"):
+        try:
+            steps.append((int(path.stem.split("_", 1)[1]), path))
+        except ValueError:
+            continue
+    return ([ws.last_checkpoint] if ws.last_checkpoint.exists() else []) + [p for _, p in sorted(steps, reverse=True)]
+
+
+def _resume_state(ws: Workspace, cfg: Config) -> tuple[dict[str, Any], Path]:
+    """The state to resume from: last.pt, else the newest step_<k>.pt that loads."""
+    candidates = training_checkpoints(ws)
+    if not candidates:
+        raise WorkspaceError("no checkpoint (run `genanalysis train` first)", ws.last_checkpoint)
+    problems = []
+    for path in candidates:
+        try:
+            state = load_checkpoint(path, cfg)
+        except WorkspaceError as err:
+            if "another model config" in err.problem:
+                raise
+            problems.append(str(err))
+            continue
+        if problems:
+            print(f"genanalysis: {'; '.join(problems)}; resuming from {path.name} (step {state['step']})")
+        return state, path
+    raise WorkspaceError(f"no checkpoint loads: {'; '.join(problems)}", ws.checkpoints_dir)
 
 
 def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regularizer: Regularizer | None,
-           info: DistInfo) -> dict[str, Any]:
+           info: DistInfo, force: bool = False) -> dict[str, Any]:
     tc, rc = cfg.train, cfg.regularizer
     device = resolve_device(cfg.device, info.local_rank)
     records = select_shapes(ws, split="train")
@@ -205,12 +240,12 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
     log_path = ws.logs_dir / "train.csv"
     start = 0
     if resume:
-        state = load_checkpoint(ws.last_checkpoint, cfg)
+        state, source = _resume_state(ws, cfg)
         if list(state["train_ids"]) != ids:
-            raise WorkspaceError("checkpoint was made with another list of training shapes", ws.last_checkpoint)
+            raise WorkspaceError("checkpoint was made with another list of training shapes", source)
         if state["world_size"] != info.world:
             raise WorkspaceError(f"checkpoint was made by {state['world_size']} processes, resume with as many "
-                                 f"(this run has {info.world})", ws.last_checkpoint)
+                                 f"(this run has {info.world})", source)
         decoder.load_state_dict(state["decoder"])
         with torch.no_grad():
             latents.copy_(state["latents"][info.rank::info.world].to(device))
@@ -228,6 +263,13 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         model = torch.nn.parallel.DistributedDataParallel(
             decoder, device_ids=[device.index] if device.type == "cuda" else None)
 
+    if not resume and training_checkpoints(ws):
+        if not force:
+            raise WorkspaceError("checkpoints of an earlier training run are here: continue it with --resume, "
+                                 "or start again with --force (which removes them)", ws.checkpoints_dir)
+        if info.rank == 0:
+            for path in training_checkpoints(ws):
+                path.unlink()
     if info.rank == 0:
         ws.write_config(cfg)
         _write_log(log_path, log_rows)
