@@ -28,7 +28,8 @@ def main() -> None:
     args = p.parse_args()
     ws = Workspace(args.workspace)
     if not ws.metrics_json.exists() or "procedural-gt" not in read_json(ws.metrics_json):
-        raise SystemExit(f"{ws.metrics_json}: no procedural-gt entry (run `genanalysis evaluate --protocol procedural-gt`)")
+        raise SystemExit(f"{ws.metrics_json}: no procedural-gt entry "
+                         "(run `genanalysis evaluate --protocol procedural-gt`)")
     per_pair = read_json(ws.metrics_json)["procedural-gt"]["per_pair"]
     params = {}
     for record in ws.read_shapes():

@@ -115,7 +115,8 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
         shared = ~np.isnan(ours)
         entry.update(mean_error=pooled.mean_error, frame_nn_error=pool_procedural(baselines).mean_error,
                      closer_fraction=float(np.mean(ours[shared] < theirs[shared])) if shared.any() else None,
-                     worse_than_frame_nn=sorted(k for k, v in per_pair.items() if v["mean_error"] > v["frame_nn_error"]),
+                     worse_than_frame_nn=sorted(k for k, v in per_pair.items()
+                                                if v["mean_error"] > v["frame_nn_error"]),
                      confident_shared=pooled.confident_shared, confident_absent=pooled.confident_absent,
                      n_shared=pooled.n_shared, n_absent=pooled.n_absent)
     # co-segmentation of the exported per-face labels against the exact face labels
