@@ -25,7 +25,9 @@ from genanalysis.pipeline import apply_overrides
 from genanalysis.procedural.folder import read_procedural
 from genanalysis.sdf.prepare import prepare_stage
 from genanalysis.segmentation.stage import segment_stage
-from genanalysis.workspace import Workspace
+from genanalysis.model.data import load_samples
+from genanalysis.model.reconstruct import read_latent
+from genanalysis.workspace import Workspace, is_readable
 
 
 def _cfg():
@@ -379,6 +381,38 @@ def test_round_trip_tol_swaps_in_frame_nn_where_the_match_back_misses(ws):
     cfg = apply_overrides(_cfg(), ["match.round_trip_tol=0.0"])
     entry = evaluate_stage(ws, cfg, protocol="procedural-gt")
     assert np.isfinite(entry["mean_error"])
+
+
+def test_damaged_outputs_are_named_and_redone(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    pair = sorted(cws.matches_dir.glob("*.npz"))[0]
+    source, target = pair.stem.split("__")
+    shape = next(r["id"] for r in cws.read_shapes() if r["id"] not in (source, target))
+    damaged = {"analysis": cws.analysis(shape), "match": pair, "code": cws.latent(shape),
+               "samples file": cws.samples(shape)}
+    readers = {"analysis": lambda: read_analysis(cws, shape), "match": lambda: read_match(cws, source, target),
+               "code": lambda: read_latent(cws, shape), "samples file": lambda: load_samples(cws.samples(shape))}
+
+    def truncate(what):
+        damaged[what].write_bytes(damaged[what].read_bytes()[:60])
+        with pytest.raises(WorkspaceError, match=f"unreadable {what}") as err:  # named, in the project's words
+            readers[what]()
+        assert str(damaged[what]) in str(err.value)
+
+    cfg = _cfg()
+    for what in ("samples file", "code"):
+        truncate(what)
+    prepare_stage("builtin:chair:3", cws.root, cfg)
+    fit_stage(cws.root, cfg)
+    # the analysis and the match are now newer than their inputs: only the damage makes them stale
+    for what in ("analysis", "match"):
+        truncate(what)
+    assert analyze_stage(cws.root, cfg)["done"] == [shape]
+    done = match_stage(cws.root, cfg)["done"]
+    assert f"{source}:{target}" in done
+    assert all(is_readable(p) for p in damaged.values())
+    for read in readers.values():
+        read()
 
 
 def test_coseg_protocol_counts_a_wrong_labelling(ws, tmp_path):

@@ -11,7 +11,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import pickle
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -67,6 +69,36 @@ def _finite(obj: Any) -> Any:
     if isinstance(obj, np.floating):
         return _finite(float(obj))
     return obj
+
+
+_DAMAGED = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, pickle.UnpicklingError)
+
+
+def load_arrays(path: str | Path, what: str) -> dict[str, np.ndarray] | np.ndarray:
+    """Every array of an .npz (dict) or the array of an .npy, read in full.
+
+    A truncated or otherwise damaged file is a WorkspaceError naming it ("unreadable <what>"),
+    never a zipfile / pickle traceback.
+    """
+    path = Path(path)
+    try:
+        if path.suffix == ".npz":
+            with np.load(path) as data:
+                return {k: data[k] for k in data.files}
+        return np.load(path)
+    except _DAMAGED as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise WorkspaceError(f"unreadable {what} ({reason}); it is redone by the stage that writes it", path) \
+            from None
+
+
+def is_readable(path: str | Path) -> bool:
+    """Whether ``path`` exists and :func:`load_arrays` reads it (stages redo a damaged output)."""
+    try:
+        load_arrays(path, "file")
+    except (WorkspaceError, FileNotFoundError):
+        return False
+    return True
 
 
 def atomic_save_npz(path: str | Path, **arrays: np.ndarray) -> None:

@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
-from genanalysis.workspace import Workspace, atomic_save_npz, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
 
 
 def load_stage_model(ws: Workspace, cfg: Config, device: torch.device | str = "cpu"):
@@ -138,11 +138,7 @@ def analyze_shape(sdf, z: torch.Tensor, points: np.ndarray, cfg: Config) -> dict
 def read_analysis(ws: Workspace, shape_id: str) -> dict[str, np.ndarray]:
     """The arrays of WS/analysis/<id>.npz (WorkspaceError when missing or incomplete)."""
     path = ws.require(ws.analysis(shape_id), f"analysis of shape {shape_id!r}", "genanalysis analyze")
-    try:
-        with np.load(path) as data:
-            out = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as err:
-        raise WorkspaceError(f"unreadable analysis ({err})", path) from None
+    out = load_arrays(path, "analysis")
     missing = [k for k in ("points", "normals", "D", "neighbors") if k not in out]
     if missing:
         raise WorkspaceError(f"analysis lacks {', '.join(missing)}", path)
@@ -197,7 +193,7 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
 def _stale(ws: Workspace, shape_id: str) -> bool:
     """No analysis yet, or one older than the shape's code, reconstruction or the stage's checkpoint."""
     path = ws.analysis(shape_id)
-    if not path.exists():
+    if not is_readable(path):
         return True
     made = path.stat().st_mtime_ns
     model = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint

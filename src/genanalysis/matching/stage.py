@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
-from genanalysis.workspace import Workspace, atomic_save_npz, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
 
 
 def latent_neighbour_pairs(ids: list[str], codes: np.ndarray, neighbours: int,
@@ -131,7 +131,7 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
 def _stale(ws: Workspace, source: str, target: str) -> bool:
     """No match file yet, or one older than either shape's analysis (its samples changed)."""
     path = ws.match(source, target)
-    if not path.exists():
+    if not is_readable(path):
         return True
     made = path.stat().st_mtime_ns
     return any(ws.analysis(i).exists() and ws.analysis(i).stat().st_mtime_ns > made for i in (source, target))
@@ -156,11 +156,7 @@ def match_purpose(path: Path) -> str:
 
 def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]:
     path = ws.require(ws.match(source, target), f"match {source} -> {target}", "genanalysis match")
-    try:
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    except (OSError, ValueError) as err:
-        raise WorkspaceError(f"unreadable match ({err})", path) from None
+    return load_arrays(path, "match")
 
 
 def round_trip_fallback(source_samples: np.ndarray, target_samples: np.ndarray, forward: dict[str, np.ndarray],

@@ -10,7 +10,7 @@ import torch
 from torch import Tensor
 
 from genanalysis.errors import WorkspaceError
-from genanalysis.workspace import Workspace
+from genanalysis.workspace import Workspace, load_arrays
 
 
 class ShapeSamples(NamedTuple):
@@ -34,11 +34,7 @@ def load_samples(path: str | Path) -> ShapeSamples:
     path = Path(path)
     if not path.exists():
         raise WorkspaceError("no SDF samples for this shape (run `genanalysis prepare` first)", path)
-    try:
-        with np.load(path) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as err:
-        raise WorkspaceError(f"unreadable samples file ({err})", path) from None
+    arrays = load_arrays(path, "samples file")
     for key in ("points", "sdf"):
         if key not in arrays:
             raise WorkspaceError(f"samples file has no {key!r} array", path)

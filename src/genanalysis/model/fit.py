@@ -23,7 +23,7 @@ from genanalysis.model.data import ShapeSamples, draw_batch, load_samples, selec
 from genanalysis.model.decoder import Decoder
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import code_prior, data_loss
-from genanalysis.workspace import Workspace, atomic_save_npy, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npy, is_readable, shard_items
 
 
 class FitResult(NamedTuple):
@@ -103,7 +103,7 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     for i, shape_id in enumerate(model.train_ids):
         if shard[1] > 1 and i % shard[1] != shard[0]:
             continue
-        if ws.latent(shape_id).exists() and not force:
+        if is_readable(ws.latent(shape_id)) and not force:
             continue
         atomic_save_npy(ws.latent(shape_id), model.latents[i].float().cpu().numpy())
         report["exported"].append(shape_id)
@@ -117,7 +117,7 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     chosen = shard_items(chosen, shard)
     fc = cfg.fit
     for shape_id in tqdm(chosen, desc="fit", disable=not chosen):
-        if ws.latent(shape_id).exists() and not force:
+        if is_readable(ws.latent(shape_id)) and not force:
             report["skipped"].append(shape_id)
             continue
         try:

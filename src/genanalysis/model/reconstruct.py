@@ -17,7 +17,7 @@ from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.model.checkpoint import load_trained
 from genanalysis.model.device import resolve_device
-from genanalysis.workspace import Workspace, atomic_path, atomic_write_json, shard_items
+from genanalysis.workspace import Workspace, atomic_path, atomic_write_json, load_arrays, shard_items
 
 SdfFn = Callable[[Tensor, Tensor], Tensor]
 
@@ -138,10 +138,7 @@ def write_ply(path: str | Path, mesh: Mesh | tuple[np.ndarray, np.ndarray]) -> N
 def read_latent(ws: Workspace, shape_id: str) -> np.ndarray:
     """WS/latents/<id>.npy as a (q,) float32 array (WorkspaceError when missing or malformed)."""
     path = ws.require(ws.latent(shape_id), f"code for shape {shape_id!r}", "genanalysis fit")
-    try:
-        z = np.load(path)
-    except (OSError, ValueError) as err:
-        raise WorkspaceError(f"unreadable code ({err})", path) from None
+    z = load_arrays(path, "code")
     if z.ndim != 1 or not np.isfinite(z).all():
         raise WorkspaceError(f"a code must be a finite (q,) array, got shape {z.shape}", path)
     return z.astype(np.float32)

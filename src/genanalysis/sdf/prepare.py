@@ -29,7 +29,7 @@ from genanalysis.sdf.normals import estimate_normals
 from genanalysis.sdf.pointcloud import sample_sdf_pointcloud
 from genanalysis.sdf.repair import repair_mesh
 from genanalysis.sdf.sampling import SdfSamples
-from genanalysis.workspace import Workspace, atomic_save_npz, read_json, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, read_json, shard_items
 
 BUILTIN_COUNT = 16
 """Shapes made by ``builtin:<family>`` when no count is given."""
@@ -168,7 +168,7 @@ def _process(task: _Task) -> _Outcome:
         out = Path(task.out)
         if not task.sample:
             return _Outcome(entry.id, record, "checked", None)
-        if out.exists() and not task.force:
+        if is_readable(out) and not task.force:
             return _Outcome(entry.id, record, "skipped", None)
         samples = sample_prepared(prepared, cfg, rng)
         atomic_save_npz(out, **samples._asdict(), center=prepared.norm.center.astype(np.float32),
