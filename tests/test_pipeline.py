@@ -119,3 +119,25 @@ def test_every_config_command_takes_set(tmp_path, capsys, command):
     assert main([command, "--workspace", str(tmp_path / "ws"), "--set", "segment.bogus=1"]) == 2
     assert "unknown key 'segment.bogus'" in capsys.readouterr().err
     assert not (tmp_path / "ws").exists()
+
+
+def test_run_that_skipped_a_shape_says_so_and_exits_3(tmp_path, capsys):
+    import trimesh
+
+    from genanalysis.cli import EXIT_SKIPPED
+
+    folder = tmp_path / "shapes"
+    folder.mkdir()
+    for k, mesh in enumerate([trimesh.creation.box(), trimesh.creation.icosphere(subdivisions=2),
+                              trimesh.creation.cylinder(radius=0.4, height=1.0)]):
+        mesh.export(folder / f"s{k}.off")
+    (folder / "z_garbage.off").write_text("OFF\n3 1 0\n0 0 0\nnot a number\n")
+    ws = tmp_path / "ws"
+    code = main(["run", "--data", str(folder), "--workspace", str(ws), "--preset", "tiny", "--quiet",
+                 "--set", "train.steps=2", "--set", "train.checkpoint_every=2", "--set", "analysis.max_components=20",
+                 "--set", "match.max_residual=1.0"])
+    captured = capsys.readouterr()
+    assert code == EXIT_SKIPPED == 3
+    assert "z_garbage.off" in captured.err and "skipped: 1 prepare" in captured.out
+    assert f"results in {ws}" in captured.out and f"genanalysis report --workspace {ws}" in captured.out
+    assert "\r" not in captured.err  # --quiet: no progress bars

@@ -17,6 +17,10 @@ from genanalysis import __version__
 from genanalysis.errors import ConfigError, GenAnalysisError
 
 
+EXIT_SKIPPED = 3
+"""Exit code of ``run`` when it finished but skipped some shapes or pairs (2: an error stopped it)."""
+
+
 # --------------------------------------------------------------------- helpers
 def _resolve_config(args: argparse.Namespace, ws_path: str | Path | None):
     """Config from --config FILE, else --preset NAME, else the workspace's, else 'cpu'."""
@@ -45,6 +49,8 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", help="torch device, e.g. cpu, cuda, cuda:1 (default: the config's)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a config value, e.g. segment.tangent_cue=false (repeatable)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bars (they are drawn only on a terminal anyway)")
 
 
 def _add_shard_args(p: argparse.ArgumentParser) -> None:
@@ -240,10 +246,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = _resolve_config(args, args.workspace)
     results = run_pipeline(args.data, args.workspace, cfg, force=args.force)
     print(summarize_metrics(args.workspace))
-    # Skipped shapes or pairs were reported one line each; the collection run itself completed.
+    ws = Path(args.workspace)
+    print(f"results in {ws}: metrics.json, segmentation/export/<id>.txt (a part label per input face or point), "
+          f"matches/ (correspondences); see them with `genanalysis report --workspace {ws}`")
+    # Skipped shapes or pairs were reported one line each; the rest of the collection was processed.
     skipped = {r.name: len(r.failed) for r in results if r.failed}
     if skipped:
         print("skipped: " + ", ".join(f"{n} {name}" for name, n in skipped.items()) + " (messages above)")
+        return EXIT_SKIPPED
     return 0
 
 
@@ -449,6 +459,9 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     parser = build_parser()
     args = parser.parse_args(argv)
+    from genanalysis import progress
+
+    progress.QUIET = bool(getattr(args, "quiet", False))
     try:
         return int(args.func(args) or 0)
     except GenAnalysisError as err:

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import torch
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.aaap.regularizer import regularizer_from_seeds, unit_ball
 from genanalysis.config import Config

@@ -26,7 +26,7 @@ ratio of D near that of the plain fit, where μ = 1e-2 lowers it.
 from __future__ import annotations
 
 import numpy as np
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.errors import ConfigError, InputError
 

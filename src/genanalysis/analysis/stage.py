@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse.csgraph
 import torch
 import trimesh
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError

@@ -22,7 +22,7 @@ from typing import Any
 import igl
 import numpy as np
 from scipy.spatial import cKDTree
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError

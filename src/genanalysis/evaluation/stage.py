@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 import numpy as np
 import trimesh
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError

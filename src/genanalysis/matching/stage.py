@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse.csgraph
 import torch
 from scipy.spatial import cKDTree
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError

@@ -11,7 +11,7 @@ import trimesh
 from scipy.interpolate import RegularGridInterpolator
 from skimage.measure import marching_cubes
 from torch import Tensor
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 from torch import Tensor
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, TrainingError, WorkspaceError

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.errors import InputError
 from genanalysis.procedural.folder import (is_procedural_folder, manifest, manifest_path, shape_record,

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Iterator, NamedTuple
 
 import numpy as np
-from tqdm import tqdm
+from genanalysis.progress import tqdm
 
 from genanalysis.config import Config, DataConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError

@@ -108,7 +108,7 @@ def _omitted(ctx: _Ctx, title: str, anchor: str, why: str) -> str:
 
 # ----------------------------------------------------------------- sections
 def _gallery(ctx: _Ctx, max_shapes: int) -> tuple[str, bool]:
-    from tqdm import tqdm
+    from genanalysis.progress import tqdm
 
     title, anchor = "Collection", "collection"
     if not ctx.ids:
