@@ -30,3 +30,12 @@ def test_atomic_writes_take_the_umask_not_0600(tmp_path):
     for name in ("a.json", "b.npz"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
     assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_a_workspace_of_a_workspace_is_the_same_and_records_are_keyed_by_id(tmp_path):
+    from genanalysis.workspace import Workspace
+
+    ws = Workspace(tmp_path / "ws")
+    assert Workspace(ws) == ws and Workspace(str(ws.root)).root == ws.root
+    ws.write_shapes([{"id": 7, "split": "train"}, {"id": "b", "split": "test"}])
+    assert list(ws.records_by_id()) == ["7", "b"] and ws.records_by_id()["7"]["split"] == "train"

@@ -146,8 +146,8 @@ class Workspace:
 
     root: Path
 
-    def __init__(self, root: str | Path):
-        object.__setattr__(self, "root", Path(root))
+    def __init__(self, root: "str | Path | Workspace"):
+        object.__setattr__(self, "root", root.root if isinstance(root, Workspace) else Path(root))
 
     # -- top-level files ---------------------------------------------------
     @property
@@ -315,6 +315,10 @@ class Workspace:
         if not isinstance(data, list):
             raise WorkspaceError("must hold a JSON list of shape records", self.shapes_json)
         return data
+
+    def records_by_id(self) -> dict[str, dict[str, Any]]:
+        """The records of ``shapes.json`` keyed by their (string) id, in file order."""
+        return {str(r["id"]): r for r in self.read_shapes()}
 
     def coded_ids(self, shape_ids: list[str] | None, what: str) -> list[str]:
         """``shape_ids`` checked against shapes.json; None: every shape with a code in latents/."""

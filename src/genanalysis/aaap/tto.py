@@ -129,7 +129,7 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     from genanalysis.model.data import load_samples, select_shapes
     from genanalysis.model.device import resolve_device
 
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     if not cfg.tto.enabled:
         return {"checkpoint": None, "shapes": [], "skipped": "tto.enabled is false"}
     records = select_shapes(ws, split="test" if shape_ids is None else None, ids=shape_ids)

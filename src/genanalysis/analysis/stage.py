@@ -160,7 +160,7 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     from genanalysis.model.device import resolve_device
     from genanalysis.model.reconstruct import read_latent
 
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     todo = shard_items(ws.coded_ids(shape_ids, "analyse"), shard)
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
     pending = [i for i in todo if force or _stale(ws, i)]

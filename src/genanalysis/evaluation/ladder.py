@@ -123,7 +123,7 @@ class _Collection:
     """What every rung needs of a finished workspace, read once."""
 
     def __init__(self, ws: Workspace, cfg: Config):
-        records = {str(r["id"]): r for r in ws.read_shapes()}
+        records = ws.records_by_id()
         self.ids = [i for i in records if ws.analysis(i).exists()]
         self.analyses, self.shapes, self.elements, self.truth, self.gt, self.category = [], [], [], [], [], []
         for shape_id in self.ids:
@@ -197,7 +197,7 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
     One dict per rung: ``rung``, ``K``, ``mean`` (vote mIoU in [0, 1], mean over categories)
     and one entry per category.
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     cfg = cfg or ws.read_config()
     col = _Collection(ws, cfg)
     K = int(num_parts or col.num_parts)

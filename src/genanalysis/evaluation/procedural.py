@@ -75,7 +75,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
     from genanalysis.evaluation.procedural_gt import pool_procedural, procedural_gt
     from genanalysis.matching.stage import read_correspondence
 
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    records = ws.records_by_id()
     shapes: dict[str, Any] = {}
 
     def shape(i: str):

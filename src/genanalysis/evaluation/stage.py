@@ -79,7 +79,7 @@ def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -
     Writes WS/eval/chamfer.csv (id, split, chamfer_l2, gt source) and returns the
     metrics entry ``{"protocol", "mean", "per_shape", "by_split", "points", "frame", "failed"}``.
     """
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    records = ws.records_by_id()
     ids = [i for i in records if ws.reconstruction(i).exists()]
     if not ids:
         raise WorkspaceError("no reconstructions to evaluate (run `genanalysis reconstruct` first)",
@@ -133,7 +133,7 @@ def evaluate_stage(ws: Workspace | str | Path, cfg: Config, protocol: str = "cha
 
     Raises ConfigError for an unknown protocol (listing the known ones). Returns the entry.
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     name = ALIASES.get(protocol, protocol)
     if name not in PROTOCOLS:
         known = ", ".join(sorted(PROTOCOLS) + [f"{a} (= {t})" for a, t in ALIASES.items()])

@@ -40,7 +40,7 @@ def _inputs(ws: Workspace, want) -> tuple[dict[str, dict], dict[str, Any], dict[
     """Records, input shapes (normalised frame) of the analysed shapes passing ``want(shape)``, failures."""
     from genanalysis.segmentation.stage import read_input_shape
 
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    records = ws.records_by_id()
     shapes, failed = {}, {}
     for i, rec in tqdm(list(records.items()), desc="inputs"):
         if not ws.analysis(i).exists():

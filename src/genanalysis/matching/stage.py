@@ -241,8 +241,8 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     from genanalysis.model.device import resolve_device
     from genanalysis.model.reconstruct import read_latent
 
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    ws = Workspace(ws)
+    records = ws.records_by_id()
     analysed = [i for i in records if ws.analysis(i).exists()]
     if pairs is None:
         if len(analysed) < 2:

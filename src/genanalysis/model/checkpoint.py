@@ -78,7 +78,7 @@ class TrainedModel(NamedTuple):
 def load_trained(ws: Workspace | str | Path, cfg: Config, device: torch.device | str = "cpu",
                  path: str | Path | None = None) -> TrainedModel:
     """Decoder and training codes from ``WS/checkpoints/last.pt`` (or ``path``), weights frozen."""
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     path = Path(path) if path is not None else ws.last_checkpoint
     state = load_checkpoint(path, cfg)
     decoder = Decoder.from_config(cfg.model)

@@ -95,7 +95,7 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     dict with ``fitted``, ``exported``, ``skipped`` (lists of ids) and ``failed``
     (id -> message).
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     device = resolve_device(cfg.device)
     model = load_trained(ws, cfg, device)
     report: dict[str, Any] = {"fitted": [], "exported": [], "skipped": [], "failed": {}}

@@ -158,9 +158,9 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     -------
     dict with ``done``, ``skipped`` (lists of ids) and ``failed`` (id -> message).
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     device = resolve_device(cfg.device)
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    records = ws.records_by_id()
     todo = shard_items(ws.coded_ids(shape_ids, "reconstruct"), shard)
     model = load_trained(ws, cfg, device)
     rc = cfg.reconstruct
@@ -195,7 +195,7 @@ def interpolate_stage(ws: Workspace | str | Path, cfg: Config, source: str, targ
     Written to ``out`` (default WS/interpolations/<source>__<target>/) as
     ``t_<k>.ply`` (k = 0 .. steps-1), in the normalised frame. Returns their paths.
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     if steps < 2:
         raise WorkspaceError(f"--steps must be at least 2, got {steps}")
     device = resolve_device(cfg.device)

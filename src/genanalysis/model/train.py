@@ -177,7 +177,7 @@ def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None =
     ``cfg.train.checkpoint_every`` steps and at the end, and WS/logs/train.csv.
     A non-finite loss raises TrainingError; the last checkpoint written stays.
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     tc = cfg.train
     total_steps = tc.steps if max_steps is None else int(max_steps)
     if total_steps <= 0:

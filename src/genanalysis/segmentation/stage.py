@@ -113,10 +113,10 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     from genanalysis.segmentation.cosegment import cosegment
     from genanalysis.segmentation.overseg import oversegment
 
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     sc = cfg.segment
     num_parts = sc.num_parts if num_parts is None else num_parts
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    records = ws.records_by_id()
     ids = [i for i in records if ws.analysis(i).exists()]
     if not ids:
         raise WorkspaceError("no analysed shapes to segment (run `genanalysis analyze` first)", ws.analysis_dir)
@@ -221,7 +221,7 @@ def export_labels(ws: Workspace | str | Path, out: str | Path | None = None) -> 
     -------
     dict with ``out`` (folder), ``written`` (ids) and ``counts`` (id -> number of labels).
     """
-    ws = ws if isinstance(ws, Workspace) else Workspace(ws)
+    ws = Workspace(ws)
     ws.require(ws.segmentation_summary, "segmentation", "genanalysis segment")
     summary = read_json(ws.segmentation_summary)
     folder = Path(out) if out is not None else ws.exported_labels_dir

@@ -39,13 +39,9 @@ class Carried(NamedTuple):
     weight: np.ndarray   # (n,) float64
 
 
-def _ws(ws: Workspace | str | Path) -> Workspace:
-    return ws if isinstance(ws, Workspace) else Workspace(ws)
-
-
 def shape_records(ws: Workspace, ids: list[str] | None = None) -> dict[str, dict[str, Any]]:
     """Records of shapes.json by id; WorkspaceError naming shapes.json for unknown ``ids``."""
-    records = {str(r["id"]): r for r in ws.read_shapes()}
+    records = ws.records_by_id()
     unknown = [i for i in (ids or []) if i not in records]
     if unknown:
         raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
@@ -220,7 +216,7 @@ def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list
     """
     from genanalysis.segmentation.stage import read_input_shape
 
-    ws = _ws(ws)
+    ws = Workspace(ws)
     _check_settings(cfg)
     sources = parse_ids(sources)
     if not sources:
@@ -321,7 +317,7 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
     """
     from genanalysis.segmentation.stage import read_input_shape
 
-    ws = _ws(ws)
+    ws = Workspace(ws)
     records = shape_records(ws, [source])
     kps = read_keypoint_file(keypoints_file, source, records[source])
     _analysis(ws, source)
@@ -403,7 +399,7 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
     from genanalysis.segmentation.stage import read_input_shape
     from genanalysis.transfer.carry import carry_labels, carry_values, values_at_samples
 
-    ws = _ws(ws)
+    ws = Workspace(ws)
     _check_settings(cfg)
     values_file = Path(values_file)
     records = shape_records(ws, [source])
