@@ -126,9 +126,9 @@ def test_fit_latent_lowers_the_loss_and_leaves_weights(trained):
 
 def test_fit_stage_exports_fits_skips_and_shards(trained, tmp_path):
     ws, cfg = trained
+    ws.latent("box_a").unlink()  # train wrote the trained codes; fit exports a missing one again
     report = fit_stage(ws, cfg)
-    assert report["fitted"] == ["sphere_t"] and sorted(report["exported"]) == ["box_a", "box_b", "sphere_a",
-                                                                               "sphere_b"]
+    assert report["fitted"] == ["sphere_t"] and report["exported"] == ["box_a"]
     model = load_trained(ws, cfg)
     for i, sid in enumerate(model.train_ids):
         assert np.array_equal(np.load(ws.latent(sid)), model.latents[i].numpy())

@@ -323,3 +323,14 @@ def test_training_is_never_lost_nor_mixed(tmp_path, capsys):
         path.write_bytes(b"junk")
     with pytest.raises(WorkspaceError, match="no checkpoint loads"):
         train_stage(ws, cfg, resume=True)
+
+
+def test_train_writes_the_trained_codes_where_the_later_stages_read_them(tmp_path):
+    from genanalysis.model.reconstruct import read_latent
+
+    ws = make_workspace(tmp_path / "ws")
+    cfg = tiny(steps=6, checkpoint_every=3)
+    train_stage(ws, cfg)
+    state = load_checkpoint(ws.last_checkpoint, cfg)
+    for shape_id, code in zip(state["train_ids"], state["latents"]):
+        np.testing.assert_array_equal(read_latent(ws, shape_id), code.float().numpy())

@@ -38,7 +38,7 @@ from genanalysis.model.data import ShapeSamples, draw_batch, load_samples, selec
 from genanalysis.model.decoder import Decoder
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import data_loss, init_latents, latent_prior
-from genanalysis.workspace import Workspace, atomic_write_text
+from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_text
 
 Regularizer = Callable[[Decoder, Tensor, torch.Generator], Tensor]
 """``regularizer(decoder, latents (S, q), generator) -> 0-d tensor``: the unweighted term r."""
@@ -328,7 +328,8 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         if info.rank == 0 and step % max(tc.log_every, 1) == 0:
             bar.set_postfix(data=f"{stats_list[0]:.3e}", kl=f"{stats_list[1]:.3e}", reg=f"{stats_list[2]:.3e}")
         if step % tc.checkpoint_every == 0 or step == total_steps:
-            last_path = _checkpoint(ws, cfg, step, ids, info, decoder, latents, opt_net, opt_lat, gen, row)
+            last_path = _checkpoint(ws, cfg, step, ids, info, decoder, latents, opt_net, opt_lat, gen, row,
+                                    export=step == total_steps)
             if info.rank == 0:
                 _write_log(log_path, log_rows)
     bar.close()
@@ -340,8 +341,9 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
 
 def _checkpoint(ws: Workspace, cfg: Config, step: int, ids: list[str], info: DistInfo, decoder: Decoder,
                 latents: Tensor, opt_net: torch.optim.Optimizer, opt_lat: torch.optim.Optimizer,
-                gen: torch.Generator, row: dict[str, Any]) -> Path:
-    """Gather every rank's codes, Adam state and RNG state; rank 0 writes step_<k>.pt and last.pt."""
+                gen: torch.Generator, row: dict[str, Any], export: bool = False) -> Path:
+    """Gather every rank's codes, Adam state and RNG state; rank 0 writes step_<k>.pt and last.pt,
+    and at the last step (or with ``export``) the codes to WS/latents/<id>.npy."""
     parts = _gather((_to_cpu(latents), _to_cpu(opt_lat.state_dict()), _rng_state(gen)), info)
     if info.rank == 0:
         codes = torch.empty(len(ids), latents.shape[1], dtype=latents.dtype)
@@ -353,6 +355,9 @@ def _checkpoint(ws: Workspace, cfg: Config, step: int, ids: list[str], info: Dis
                  "opt_latent": [p[1] for p in parts], "rng": [p[2] for p in parts], "losses": row}
         save_checkpoint(ws.checkpoint(step), state)
         save_checkpoint(ws.last_checkpoint, state)
+        if export:  # the trained codes, where fit, reconstruct and analyze read them
+            for shape_id, code in zip(ids, codes):
+                atomic_save_npy(ws.latent(shape_id), code.float().numpy())
     if info.world > 1:
         dist.barrier()
     return ws.last_checkpoint
