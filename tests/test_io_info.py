@@ -78,3 +78,15 @@ def test_info_generic_mesh_file(tmp_path, capsys):
     trimesh.creation.box().export(tmp_path / "box.off")
     s = _info_json(capsys, tmp_path / "box.off")
     assert s["format"] == "mesh" and s["shape"]["num_faces"] == 12 and s["categories"] == {"unknown": 1}
+
+
+def test_info_reads_every_shape_and_lists_the_ones_that_do_not_load(tmp_path, capsys):
+    import trimesh
+
+    trimesh.creation.box().export(tmp_path / "a_box.off")
+    (tmp_path / "b_broken.off").write_text("OFF\n3 1 0\n0 0 0\nnot a number\n")
+    s = _info_json(capsys, tmp_path)
+    assert s["num_shapes"] == 2 and len(s["problems"]) == 1 and "b_broken.off" in s["problems"][0]
+    assert "\n" not in s["problems"][0]
+    assert main(["info", str(tmp_path), "--json", "--no-check"]) == 0
+    assert json.loads(capsys.readouterr().out)["problems"] == []

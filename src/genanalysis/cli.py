@@ -66,7 +66,7 @@ def _ids(text: str | None) -> list[str] | None:
 def cmd_info(args: argparse.Namespace) -> int:
     from genanalysis.io.info import format_summary, summarize
 
-    summary = summarize(args.path)
+    summary = summarize(args.path, check=not args.no_check)
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
     return 0
 
@@ -302,6 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="detect the format of a file or dataset folder and summarise it")
     p.add_argument("path")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-check", action="store_true", help="list a folder's shapes without reading each one")
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("make-shapes", help="write a procedural shape family with exact ground truth")

@@ -7,10 +7,12 @@ from typing import Any
 
 import numpy as np
 
+from genanalysis.errors import GenAnalysisError
 from genanalysis.io.dataset import Dataset, load, scan
+from genanalysis.progress import tqdm
 
 
-def summarize(path: str | Path) -> dict[str, Any]:
+def summarize(path: str | Path, check: bool = True) -> dict[str, Any]:
     """Detect the format of ``path`` and summarise it as a JSON-ready dict.
 
     Keys: ``path``, ``format`` (layout family), ``entry_formats`` (reader ->
@@ -19,7 +21,9 @@ def summarize(path: str | Path) -> dict[str, Any]:
     (split -> count), ``problems`` (files that could not be read), ``notes``
     (layout facts), and ``datasets`` (one summary per layout of a folder holding
     several; their own ``labels`` keep label numberings of different layouts
-    apart). For a single file the shape is loaded and ``shape`` describes it.
+    apart). For a single file the shape is loaded and ``shape`` describes it. For a folder,
+    ``check`` reads every shape too, so ``problems`` also lists the files that are found but
+    do not load (what ``prepare`` would skip).
 
     Raises
     ------
@@ -32,6 +36,12 @@ def summarize(path: str | Path) -> dict[str, Any]:
     out["path"] = str(path)
     if ds.parts:
         out["datasets"] = [_summary(p) for p in ds.parts]
+    if check and not path.is_file():
+        for entry in tqdm(ds.entries, desc="info: reading", unit="shape", leave=False):
+            try:
+                load(entry)
+            except GenAnalysisError as err:
+                out["problems"].append(str(err) if err.path is not None else f"{entry.path}: {err.problem}")
     if path.is_file():
         shape = load(ds.entries[0])
         out["shape"] = _shape_summary(shape)
