@@ -90,3 +90,9 @@ def test_info_reads_every_shape_and_lists_the_ones_that_do_not_load(tmp_path, ca
     assert "\n" not in s["problems"][0]
     assert main(["info", str(tmp_path), "--json", "--no-check"]) == 0
     assert json.loads(capsys.readouterr().out)["problems"] == []
+
+
+def test_info_json_errors_are_json(tmp_path, capsys):
+    assert main(["info", str(tmp_path / "nowhere"), "--json"]) == 2
+    out = json.loads(capsys.readouterr().out)
+    assert "nowhere" in out["error"] and out["path"].endswith("nowhere")

@@ -66,7 +66,13 @@ def _ids(text: str | None) -> list[str] | None:
 def cmd_info(args: argparse.Namespace) -> int:
     from genanalysis.io.info import format_summary, summarize
 
-    summary = summarize(args.path, check=not args.no_check)
+    try:
+        summary = summarize(args.path, check=not args.no_check)
+    except GenAnalysisError as err:
+        if not args.json:
+            raise
+        print(json.dumps({"error": str(err), "path": str(args.path)}))  # --json: errors are JSON too
+        return 2
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
     return 0
 
