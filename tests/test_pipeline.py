@@ -141,3 +141,14 @@ def test_run_that_skipped_a_shape_says_so_and_exits_3(tmp_path, capsys):
     assert "z_garbage.off" in captured.err and "skipped: 1 prepare" in captured.out
     assert f"results in {ws}" in captured.out and f"genanalysis report --workspace {ws}" in captured.out
     assert "\r" not in captured.err  # --quiet: no progress bars
+
+
+def test_evaluate_help_lists_every_protocol(capsys):
+    from genanalysis.cli import PROTOCOL_NAMES
+    from genanalysis.evaluation.stage import PROTOCOLS
+
+    assert set(PROTOCOL_NAMES) == set(PROTOCOLS)
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert all(name in out for name in PROTOCOLS)

@@ -17,6 +17,10 @@ from genanalysis import __version__
 from genanalysis.errors import ConfigError, GenAnalysisError
 
 
+PROTOCOL_NAMES = ("chamfer-l2", "procedural-gt", "coseg-vote", "coseg-daenet", "label-transfer-pdc",
+                  "pck-keypointnet", "region-transfer-bsrc")
+"""``evaluate --protocol`` names (evaluation.stage.PROTOCOLS, listed here so that --help loads no library)."""
+
 EXIT_SKIPPED = 3
 """Exit code of ``run`` when it finished but skipped some shapes or pairs (2: an error stopped it)."""
 
@@ -364,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="compute a metric and add it to WS/metrics.json")
     p.add_argument("--workspace", required=True)
     p.add_argument("--protocol", "--metric", dest="protocol", default="chamfer-l2",
-                   help="chamfer-l2 (alias: chamfer), ...")
+                   help=f"one of {', '.join(PROTOCOL_NAMES)} (default chamfer-l2, alias chamfer)")
     p.add_argument("--gt", help="ground-truth folder where the protocol needs one")
     _add_config_args(p)
     p.set_defaults(func=cmd_evaluate)
