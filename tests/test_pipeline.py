@@ -143,11 +143,12 @@ def test_run_that_skipped_a_shape_says_so_and_exits_3(tmp_path, capsys):
     assert "\r" not in captured.err  # --quiet: no progress bars
 
 
-def test_evaluate_help_lists_every_protocol(capsys):
+def test_evaluate_help_lists_every_protocol(capsys, monkeypatch):
     from genanalysis.cli import PROTOCOL_NAMES
     from genanalysis.evaluation.stage import PROTOCOLS
 
     assert set(PROTOCOL_NAMES) == set(PROTOCOLS)
+    monkeypatch.setenv("COLUMNS", "400")  # no line wrapping inside a hyphenated name
     with pytest.raises(SystemExit):
         main(["evaluate", "--help"])
     out = " ".join(capsys.readouterr().out.split())
