@@ -149,6 +149,12 @@ def test_render_command_writes_png_or_names_the_missing_output(full_ws, tmp_path
         assert main(["render", str(full_ws.root), "--shape", "table_01", "--what", what, "--out", str(out),
                      "--size", "96"]) == 0
         assert Image.open(out).size == (96, 96) and _non_blank(out)
+    # without --out the picture goes into the workspace, named after what it shows
+    assert main(["render", "--workspace", str(full_ws.root), "--shape", "table_01", "--what", "labels",
+                 "--size", "96"]) == 0
+    default = full_ws.root / "render" / "table_01_labels.png"
+    assert Image.open(default).size == (96, 96) and f"wrote {default}" in capsys.readouterr().out
+    default.unlink()
     ws = make_synthetic_workspace(tmp_path / "bare", stages=("samples",), **SMALL)
     for what, missing in (("labels", "segmentation/labels/table_00.npy: no labels"),
                           ("weights", "matches: no match with source"),

@@ -282,7 +282,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     from genanalysis.viz.figures import render_stage
 
     _workspace_of(args)
-    path = render_stage(args.workspace, args.shape, args.what, args.out, target=args.target,
+    out = args.out or str(Path(args.workspace) / "render" / f"{args.shape}_{args.what}.png")
+    path = render_stage(args.workspace, args.shape, args.what, out, target=args.target,
                         index=args.index, size=args.size)
     print(f"wrote {path}")
     return 0
@@ -316,10 +317,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("make-shapes", help="write a procedural shape family with exact ground truth")
-    p.add_argument("--family", required=True, choices=["chair", "table", "airplane", "lamp", "mug"])
-    p.add_argument("--count", type=int, default=16)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True)
+    p.add_argument("--family", required=True, choices=["chair", "table", "airplane", "lamp", "mug"],
+                   help="the shape family")
+    p.add_argument("--count", type=int, default=16, help="number of shapes (default 16)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the shape parameters (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="folder for the meshes, labels, keypoints and manifest.json")
     p.set_defaults(func=cmd_make_shapes)
 
     p = sub.add_parser("prepare", help="normalise shapes and sample SDF values into a workspace")
@@ -455,7 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_workspace_positional(p)
     p.add_argument("--shape", required=True, metavar="ID")
     p.add_argument("--what", required=True, choices=["labels", "weights", "field", "recon", "distance"])
-    p.add_argument("--out", required=True, metavar="FILE.png")
+    p.add_argument("--out", metavar="FILE.png", help="the picture (default WS/render/<shape>_<what>.png)")
     p.add_argument("--target", metavar="ID", help="match target for --what weights (default: the best)")
     p.add_argument("--index", type=int, default=0, help="field index (field) or sample index (distance)")
     p.add_argument("--size", type=int, default=320, help="picture side in pixels")
