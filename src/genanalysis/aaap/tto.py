@@ -20,11 +20,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import torch
-from genanalysis.progress import tqdm
 
 from genanalysis.aaap.regularizer import regularizer_from_seeds, unit_ball
 from genanalysis.config import Config
 from genanalysis.errors import InputError, TrainingError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_torch_save, atomic_write_text
 
 

@@ -26,9 +26,9 @@ ratio of D near that of the plain fit, where μ = 1e-2 lowers it.
 from __future__ import annotations
 
 import numpy as np
-from genanalysis.progress import tqdm
 
 from genanalysis.errors import ConfigError, InputError
+from genanalysis.progress import tqdm
 
 
 def symmetric_traceless_projector(dtype=np.float64) -> np.ndarray:

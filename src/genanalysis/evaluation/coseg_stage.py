@@ -14,10 +14,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace
 
 

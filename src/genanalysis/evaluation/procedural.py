@@ -22,10 +22,10 @@ from typing import Any
 import igl
 import numpy as np
 from scipy.spatial import cKDTree
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace
 
 

@@ -14,7 +14,6 @@ from typing import Any, Callable
 
 import numpy as np
 import trimesh
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
@@ -22,6 +21,7 @@ from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_p
 from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol, coseg_vote_protocol
 from genanalysis.evaluation.procedural import procedural_gt_protocol
 from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_protocol, region_protocol
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_write_text
 
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")

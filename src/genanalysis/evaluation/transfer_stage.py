@@ -29,10 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace
 
 

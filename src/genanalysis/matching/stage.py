@@ -23,10 +23,10 @@ import numpy as np
 import scipy.sparse.csgraph
 import torch
 from scipy.spatial import cKDTree
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
 
 

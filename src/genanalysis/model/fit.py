@@ -14,7 +14,6 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 from torch import Tensor
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError
@@ -23,6 +22,7 @@ from genanalysis.model.data import ShapeSamples, draw_batch, load_samples, selec
 from genanalysis.model.decoder import Decoder
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import code_prior, data_loss
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npy, is_readable, shard_items
 
 

@@ -11,12 +11,12 @@ import trimesh
 from scipy.interpolate import RegularGridInterpolator
 from skimage.measure import marching_cubes
 from torch import Tensor
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.model.checkpoint import load_trained
 from genanalysis.model.device import resolve_device
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_path, atomic_write_json, load_arrays, shard_items
 
 SdfFn = Callable[[Tensor, Tensor], Tensor]

@@ -29,7 +29,6 @@ import numpy as np
 import torch
 import torch.distributed as dist
 from torch import Tensor
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, TrainingError, WorkspaceError
@@ -38,6 +37,7 @@ from genanalysis.model.data import ShapeSamples, draw_batch, load_samples, selec
 from genanalysis.model.decoder import Decoder
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import data_loss, init_latents, latent_prior
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_text
 
 Regularizer = Callable[[Decoder, Tensor, torch.Generator], Tensor]

@@ -6,12 +6,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from genanalysis.progress import tqdm
 
 from genanalysis.errors import InputError
 from genanalysis.procedural.folder import (is_procedural_folder, manifest, manifest_path, shape_record,
                                            write_manifest, write_shape_files)
 from genanalysis.procedural.generate import check_family, generate
+from genanalysis.progress import tqdm
 
 
 def make_shapes(family: str, count: int, seed: int, out: str | Path, progress: bool = True) -> dict[str, Any]:

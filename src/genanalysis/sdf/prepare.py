@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any, Iterator, NamedTuple
 
 import numpy as np
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config, DataConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.io.shape import Shape
+from genanalysis.progress import tqdm
 from genanalysis.sdf.mesh import sample_sdf_mesh
 from genanalysis.sdf.normalize import Normalization, normalization, normalize
 from genanalysis.sdf.normals import estimate_normals

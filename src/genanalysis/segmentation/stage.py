@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, read_json
 
 

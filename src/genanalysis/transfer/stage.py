@@ -24,10 +24,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
-from genanalysis.progress import tqdm
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text
 
 
