@@ -153,3 +153,20 @@ def test_evaluate_help_lists_every_protocol(capsys, monkeypatch):
         main(["evaluate", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert all(name in out for name in PROTOCOLS)
+
+
+def test_run_on_a_grown_collection_codes_analyses_and_segments_the_new_shapes(tmp_path):
+    from genanalysis.workspace import Workspace
+
+    root = tmp_path / "ws"
+    cfg = apply_overrides(preset("tiny"), ["train.steps=4", "train.checkpoint_every=4", "analysis.max_components=20",
+                                           "match.max_residual=1.0"])
+    run_pipeline("builtin:chair:3", root, cfg, log=lambda s: None)
+    ws = Workspace(root)
+    trained = ws.last_checkpoint.read_bytes()
+    run_pipeline("builtin:chair:4", root, cfg, log=lambda s: None)
+    ids = [r["id"] for r in ws.read_shapes()]
+    assert len(ids) == 4 and ws.last_checkpoint.read_bytes() == trained  # the new chair is fitted, not trained on
+    for i in ids:
+        assert ws.latent(i).exists() and ws.analysis(i).exists() and ws.segmentation_input_labels(i).exists(), i
+    assert len(json.loads(ws.segmentation_summary.read_text())["ids"]) == 4

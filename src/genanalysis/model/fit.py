@@ -82,7 +82,8 @@ def _seed(base: int, shape_id: str) -> int:
 
 def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None,
               shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
-    """Write WS/latents/<id>.npy for the chosen shapes (default: the "test" split).
+    """Write WS/latents/<id>.npy for the chosen shapes (default: every shape the decoder was not
+    trained on: the "test" split, and shapes added to the collection after training).
 
     Training shapes (whether chosen or not) get their trained codes exported from
     the checkpoint, so WS/latents holds every code. Shapes whose file exists are
@@ -110,7 +111,7 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
 
     train_set = set(model.train_ids)
     if shape_ids is None:
-        records = [r for r in ws.read_shapes() if r.get("split") == "test"]
+        records = ws.read_shapes()
     else:
         records = select_shapes(ws, ids=shape_ids)
     chosen = [str(r["id"]) for r in records if str(r["id"]) not in train_set]
