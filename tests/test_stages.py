@@ -17,7 +17,7 @@ from genanalysis.config import preset
 from genanalysis.errors import ConfigError, WorkspaceError
 from genanalysis.evaluation.procedural import true_matches
 from genanalysis.evaluation.stage import evaluate_stage
-from genanalysis.matching.stage import latent_neighbour_pairs, match_stage, parse_pairs, read_match
+from genanalysis.matching.stage import latent_neighbour_pairs, match_purpose, match_stage, parse_pairs, read_match
 from genanalysis.model.fit import fit_stage
 from genanalysis.model.reconstruct import reconstruct_stage
 from genanalysis.model.train import train_stage
@@ -413,6 +413,14 @@ def test_damaged_outputs_are_named_and_redone(ws, tmp_path):
     assert all(is_readable(p) for p in damaged.values())
     for read in readers.values():
         read()
+    # a damaged over-segmentation is made again, and a damaged match counts as a Stage III one
+    overseg = cws.segmentation_overseg(shape)
+    overseg.write_bytes(overseg.read_bytes()[:40])
+    pair.write_bytes(pair.read_bytes()[:60])
+    assert match_purpose(pair) == "match"
+    match_stage(cws.root, cfg)
+    segment_stage(cws.root, cfg)
+    assert is_readable(overseg) and is_readable(pair)
 
 
 def test_coseg_protocol_counts_a_wrong_labelling(ws, tmp_path):

@@ -96,7 +96,7 @@ def is_readable(path: str | Path) -> bool:
     """Whether ``path`` exists and :func:`load_arrays` reads it (stages redo a damaged output)."""
     try:
         load_arrays(path, "file")
-    except (WorkspaceError, FileNotFoundError):
+    except WorkspaceError:
         return False
     return True
 

@@ -25,7 +25,7 @@ from genanalysis.aaap.regularizer import regularizer_from_seeds, unit_ball
 from genanalysis.config import Config
 from genanalysis.errors import InputError, TrainingError, WorkspaceError
 from genanalysis.progress import tqdm
-from genanalysis.workspace import Workspace, atomic_torch_save, atomic_write_text
+from genanalysis.workspace import Workspace, atomic_torch_save, atomic_write_text, load_arrays
 
 
 class TTOResult(NamedTuple):
@@ -103,10 +103,7 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
 
 def _read_code(ws: Workspace, shape_id: str, q: int) -> np.ndarray:
     path = ws.require(ws.latent(shape_id), "fitted code", "genanalysis fit")
-    try:
-        code = np.load(path)
-    except (OSError, ValueError) as err:
-        raise WorkspaceError(f"unreadable code ({err})", path) from None
+    code = load_arrays(path, "code")
     if code.shape != (q,) or not np.isfinite(code).all():
         raise WorkspaceError(f"a code must hold {q} finite numbers, got shape {code.shape}", path)
     return code

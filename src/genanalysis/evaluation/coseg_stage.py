@@ -18,7 +18,7 @@ import numpy as np
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.progress import tqdm
-from genanalysis.workspace import Workspace
+from genanalysis.workspace import Workspace, load_arrays
 
 
 def collect_labels(ws: Workspace) -> tuple[dict[str, tuple[list, list]], dict[str, str], str]:
@@ -41,7 +41,7 @@ def collect_labels(ws: Workspace) -> tuple[dict[str, tuple[list, list]], dict[st
             continue
         if shape.labels is None:
             continue
-        pred = np.load(path)
+        pred = load_arrays(path, "input labels")
         true = np.asarray(shape.labels, np.int64)
         if pred.shape != true.shape:
             failed[shape_id] = f"{path}: {pred.size} predicted labels but the input has {true.size} labelled elements"

@@ -35,8 +35,9 @@ from genanalysis.matching.stage import match_purpose, read_correspondence
 from genanalysis.segmentation.affinity import Correspondence
 from genanalysis.segmentation.cosegment import cosegment
 from genanalysis.segmentation.overseg import oversegment
-from genanalysis.segmentation.stage import cosegment_options, input_labels, read_input_shape, shape_distance
-from genanalysis.workspace import Workspace, read_json
+from genanalysis.segmentation.stage import (cosegment_options, input_labels, read_input_shape, shape_distance,
+                                           stored_oversegments)
+from genanalysis.workspace import Workspace, load_arrays, read_json
 
 
 def sample_truth(samples: np.ndarray, element_points: np.ndarray, element_labels: np.ndarray,
@@ -152,8 +153,8 @@ class _Collection:
         for shape_id, a, D in zip(self.ids, self.analyses, self.distances):
             m = min(sc.num_oversegments, len(a["points"]))
             path = ws.segmentation_overseg(shape_id)
-            seg = np.load(path) if reuse and path.exists() else None
-            if seg is None or seg.shape != (len(a["points"]),) or seg.max() + 1 != m:
+            seg = stored_oversegments(path, len(a["points"]), m) if reuse else None
+            if seg is None:
                 seg = oversegment(D, a["points"], m, k=cfg.analysis.k)
             self.segments.append(seg)
         self.num_parts = int(max(len(np.unique(g[g >= 0])) for g in self.gt))
@@ -218,7 +219,8 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
     summary = ws.segmentation_summary
     if summary.exists() and all(ws.segmentation_input_labels(i).exists() for i in col.ids):
         rows.append({"rung": "product", "K": int(read_json(summary)["num_parts"])}
-                    | col.score_elements([np.load(ws.segmentation_input_labels(i)) for i in col.ids]))
+                    | col.score_elements([load_arrays(ws.segmentation_input_labels(i), "input labels")
+                                          for i in col.ids]))
     for name, corr in matches.items():
         labels, used = col.stage4(corr, None)
         rows.append({"rung": f"{name} (auto K)", "K": used} | col.score(labels))

@@ -139,19 +139,19 @@ def _stale(ws: Workspace, source: str, target: str) -> bool:
 
 def _stored_residual(path: Path) -> float | None:
     try:
-        with np.load(path) as data:
-            return float(data["max_residual"]) if "max_residual" in data.files else None
-    except (OSError, ValueError):
+        data = load_arrays(path, "match")
+    except WorkspaceError:
         return None
+    return float(data["max_residual"]) if "max_residual" in data else None
 
 
 def match_purpose(path: Path) -> str:
     """``"match"`` (Stage III's pairs, used by Stage IV) or ``"transfer"`` (made only to carry data)."""
     try:
-        with np.load(path) as data:
-            return str(data["purpose"]) if "purpose" in data.files else "match"
-    except (OSError, ValueError):
+        data = load_arrays(path, "match")
+    except WorkspaceError:
         return "match"
+    return str(data["purpose"]) if "purpose" in data else "match"
 
 
 def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]:

@@ -22,7 +22,8 @@ import numpy as np
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.progress import tqdm
-from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, read_json
+from genanalysis.workspace import (Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, load_arrays,
+                                   read_json)
 
 
 def record_entry(record: dict[str, Any]):
@@ -79,6 +80,15 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
                                      "requested_parts": num_parts, "input_mapping": sc.input_mapping,
                                      "input_smoothness": sc.input_smoothness,
                                      "round_trip_tol": cfg.match.round_trip_tol}
+
+
+def stored_oversegments(path: Path, num_samples: int, num_segments: int) -> np.ndarray | None:
+    """The over-segment ids saved at ``path`` when they load and fit (n samples, m segments), else None."""
+    try:
+        seg = load_arrays(path, "over-segmentation")
+    except WorkspaceError:
+        return None
+    return seg if seg.shape == (num_samples,) and seg.size and seg.max() + 1 == num_segments else None
 
 
 def cosegment_options(cfg: Config) -> dict[str, Any]:
@@ -152,9 +162,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         seg = None
         if same_cue and not force and seg_path.exists() \
                 and seg_path.stat().st_mtime_ns >= ws.analysis(shape_id).stat().st_mtime_ns:
-            seg = np.load(seg_path)
-            if seg.shape != (len(a["points"]),) or seg.max() + 1 != min(m, len(a["points"])):
-                seg = None
+            seg = stored_oversegments(seg_path, len(a["points"]), min(m, len(a["points"])))
         if seg is None:
             seg = oversegment(D, a["points"], min(m, len(a["points"])), k=cfg.analysis.k)
             atomic_save_npy(seg_path, seg.astype(np.int64))
@@ -232,7 +240,7 @@ def export_labels(ws: Workspace | str | Path, out: str | Path | None = None) -> 
         path = ws.segmentation_input_labels(shape_id)
         if not path.exists():
             continue
-        labels = np.load(path)
+        labels = load_arrays(path, "input labels")
         atomic_write_text(folder / f"{shape_id}.txt", "".join(f"{int(v)}\n" for v in labels))
         written.append(shape_id)
         counts[shape_id] = int(labels.size)
