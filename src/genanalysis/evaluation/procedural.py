@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.progress import tqdm
-from genanalysis.workspace import Workspace
+from genanalysis.workspace import Workspace, load_arrays
 
 
 def _procedural_shape(record: dict[str, Any]):
@@ -77,6 +77,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
 
     records = ws.records_by_id()
     shapes: dict[str, Any] = {}
+    samples: dict[str, np.ndarray] = {}  # analysis samples of each target, for frame-nn
 
     def shape(i: str):
         if i not in shapes:
@@ -95,8 +96,9 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
             c_t, s_t = _frame(records[b])
             target = (np.asarray(shape(b).vertices, np.float64) - c_t) * s_t
             res = procedural_gt(mt["target_points"], true, mt["weight"], target)
-            samples = np.asarray(read_analysis(ws, b)["points"], np.float64)
-            nearest = samples[cKDTree(samples).query(np.asarray(mt["source_points"], np.float64))[1]]
+            if b not in samples:
+                samples[b] = np.asarray(read_analysis(ws, b)["points"], np.float64)
+            nearest = samples[b][cKDTree(samples[b]).query(mt["source_points"])[1]]
             base = procedural_gt(nearest, true, np.ones(len(nearest)), target)
         except GenAnalysisError as err:
             failed[f"{a}:{b}"] = str(err)
@@ -111,9 +113,10 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
                              "pairs": len(results), "per_pair": per_pair, "failed": failed}
     if results:
         pooled = pool_procedural(results)
-        ours, theirs = pooled.errors, pool_procedural(baselines).errors
+        baseline = pool_procedural(baselines)
+        ours, theirs = pooled.errors, baseline.errors
         shared = ~np.isnan(ours)
-        entry.update(mean_error=pooled.mean_error, frame_nn_error=pool_procedural(baselines).mean_error,
+        entry.update(mean_error=pooled.mean_error, frame_nn_error=baseline.mean_error,
                      closer_fraction=float(np.mean(ours[shared] < theirs[shared])) if shared.any() else None,
                      worse_than_frame_nn=sorted(k for k, v in per_pair.items()
                                                 if v["mean_error"] > v["frame_nn_error"]),
@@ -125,7 +128,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
         path = ws.segmentation_input_labels(i)
         if not path.exists():
             continue
-        pred = np.load(path)
+        pred = load_arrays(path, "input labels")
         true = np.asarray(shape(i).face_labels, np.int64)
         if pred.shape != true.shape:
             failed[i] = f"{path}: {pred.size} labels for {true.size} faces"
