@@ -32,10 +32,8 @@ def main() -> None:
                          "(run `genanalysis evaluate --protocol procedural-gt`)")
     per_pair = read_json(ws.metrics_json)["procedural-gt"]["per_pair"]
     params = {}
-    for record in ws.read_shapes():
-        folder = Path((record.get("files") or {}).get("folder", ""))
-        manifest = read_manifest(folder)
-        params.update({s["id"]: s["params"] for s in manifest["shapes"]})
+    for folder in {(r.get("files") or {}).get("folder", "") for r in ws.read_shapes()}:  # each manifest once
+        params.update({s["id"]: s["params"] for s in read_manifest(Path(folder))["shapes"]})
     keys = sorted({k for v in params.values() for k, x in v.items() if isinstance(x, (str, bool))})
     rows = []
     for key in keys:
