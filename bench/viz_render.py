@@ -65,8 +65,9 @@ def main() -> None:
         t0 = time.perf_counter()
         r = report_stage(ws.root)
         dt = time.perf_counter() - t0
-        print(f"{'report, 8 synthetic shapes, n=1000':48s} {dt:6.3f} s  ({r.images} images, "
-              f"{dt / max(r.images, 1):.3f} s per image)")
+        size = r.index.stat().st_size / 2 ** 20
+        print(f"{'report, 8 synthetic shapes, n=1000':48s} {dt:6.3f} s  ({r.images} embedded images, "
+              f"{size:.1f} MiB page)")
 
 
 if __name__ == "__main__":

@@ -149,7 +149,7 @@ def test_bad_shapes_are_skipped_and_reported(meshes, tmp_path, capsys):
     assert _no_temp_files(ws)
 
 
-def test_repair_off_refuses_open_mesh(meshes, tmp_path):
+def test_repair_off_refuses_open_mesh(meshes, tmp_path, capsys):
     folder, _ = meshes
     box = trimesh.creation.box()
     box.update_faces(np.arange(1, 12))
@@ -158,8 +158,11 @@ def test_repair_off_refuses_open_mesh(meshes, tmp_path):
     cfg.data.repair = False
     report = prepare_stage(str(folder), tmp_path / "off", cfg, progress=False)
     assert len(report["failed"]) == 1 and "repair is off" in report["failed"][0]
+    capsys.readouterr()
     report = prepare_stage(str(folder), tmp_path / "on", _cfg(), progress=False)
-    assert report["failed"] == []
+    assert report["failed"] == [] and list(report["repaired"]) == ["e_holed"]
+    err = capsys.readouterr().err  # the repair is printed, not only recorded
+    assert "genanalysis: e_holed: " in err and "filled holes" in err
     rec = next(r for r in json.loads((tmp_path / "on" / "shapes.json").read_text()) if r["id"] == "e_holed")
     assert rec["watertight"] is True and any("filled holes" in a for a in rec["repair"])
 

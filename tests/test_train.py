@@ -132,7 +132,7 @@ def test_regularizer_hook_weight_schedule_and_log(tmp_path):
     term = GradNormTerm()
     train_stage(ws, cfg, regularizer=term)
     rows = read_log(ws)
-    applied = [int(r["step"]) for r in rows if float(r["reg"]) != 0.0]
+    applied = [int(r["step"]) for r in rows if r["reg"] != ""]  # empty where not computed
     assert applied == [4, 7, 10] and term.calls == 3
     r = rows[3]
     expected = float(r["data"]) + cfg.train.kl_weight * float(r["kl"]) + 0.5 * float(r["reg"])

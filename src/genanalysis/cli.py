@@ -273,8 +273,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     _workspace_of(args)
     result = report_stage(args.workspace, out=args.out, compare=args.compare, shape=args.shape,
                           sample=args.sample, max_shapes=args.max_shapes, size=args.size)
-    print(f"wrote {result.index} ({len(result.sections)} sections, {result.images} images, "
-          f"{len(result.notes)} notes)")
+    print(f"wrote {result.index} ({len(result.sections)} sections, {result.images} embedded pictures, "
+          f"{len(result.notes)} notes); open it in a browser")
     return 0
 
 
@@ -444,14 +444,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("report", help="write a self-contained HTML report of a workspace (WS/report/)")
+    p = sub.add_parser("report", help="write one self-contained, interactive HTML file of a workspace's results "
+                                      "(WS/report.html; opens offline in any browser)")
     _add_workspace_positional(p)
-    p.add_argument("--out", metavar="DIR", help="report folder (default: WS/report)")
+    p.add_argument("--out", metavar="FILE.html", help="the report file (default: WS/report.html)")
     p.add_argument("--compare", metavar="WS_NR", help="workspace trained without the regulariser, to compare")
     p.add_argument("--shape", help="shape of the vector-field section (default: the first analysed)")
     p.add_argument("--sample", type=int, default=0, help="sample index i of the distance row D(i, .)")
-    p.add_argument("--max-shapes", type=int, default=48, help="shapes shown in the collection gallery")
-    p.add_argument("--size", type=int, default=240, help="picture side in pixels")
+    p.add_argument("--max-shapes", type=int, default=48, help="shapes shown in the 3-D collection view")
+    p.add_argument("--size", type=int, default=240, help="side in pixels of the interpolation pictures (2/3 of it)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("render", help="one PNG of one shape's stage output")

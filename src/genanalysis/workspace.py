@@ -291,8 +291,9 @@ class Workspace:
         return self.logs_dir / "train.csv"
 
     @property
-    def report_dir(self) -> Path:
-        return self.root / "report"
+    def report_html(self) -> Path:
+        """The interactive report, one self-contained HTML file."""
+        return self.root / "report.html"
 
     # -- reading -----------------------------------------------------------
     def require(self, path: Path, what: str, hint: str) -> Path:

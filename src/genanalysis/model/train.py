@@ -297,7 +297,8 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         l_kl = latent_prior(z, tc.latent_prior)
         total = l_data + tc.kl_weight * l_kl
         l_reg = torch.zeros((), device=device)
-        if regularizer is not None and step >= rc.start_step and (step - rc.start_step) % rc.every == 0:
+        reg_step = regularizer is not None and step >= rc.start_step and (step - rc.start_step) % rc.every == 0
+        if reg_step:
             l_reg = regularizer(decoder, latents.detach(), gen)
             total = total + rc.weight * l_reg
         opt_net.zero_grad(set_to_none=True)
@@ -322,11 +323,12 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
                                 "rates or check the samples", where)
         opt_net.step()
         opt_lat.step()
-        row = {"step": step, "data": stats_list[0], "kl": stats_list[1], "reg": stats_list[2],
+        # reg is left empty in the log on the steps where the regulariser is not computed
+        row = {"step": step, "data": stats_list[0], "kl": stats_list[1], "reg": stats_list[2] if reg_step else None,
                "total": stats_list[3], "lr": lr_net}
         log_rows.append(row)
         if info.rank == 0 and step % max(tc.log_every, 1) == 0:
-            bar.set_postfix(data=f"{stats_list[0]:.3e}", kl=f"{stats_list[1]:.3e}", reg=f"{stats_list[2]:.3e}")
+            bar.set_postfix(data=f"{stats_list[0]:.3e}", kl=f"{stats_list[1]:.3e}")
         if step % tc.checkpoint_every == 0 or step == total_steps:
             last_path = _checkpoint(ws, cfg, step, ids, info, decoder, latents, opt_net, opt_lat, gen, row,
                                     export=step == total_steps)

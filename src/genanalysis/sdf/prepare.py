@@ -279,7 +279,8 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
     Returns
     -------
     dict
-        ``shapes`` (records written), ``sampled``, ``skipped``, ``checked`` (counts),
+        ``shapes`` (records written), ``sampled``, ``skipped``, ``checked`` (counts), ``repaired``
+        (id -> what the repair changed, for the shapes sampled now; also printed),
         ``failed`` (one line per bad shape of this shard, "file: problem"; shard 0 also
         lists the files the scan could not read).
     """
@@ -315,10 +316,14 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
             _report(problem)
     bar = tqdm(_run(tasks, workers), total=len(tasks), desc="prepare", unit="shape", disable=not progress,
                file=sys.stderr)
+    repaired: dict[str, list[str]] = {}
     for outcome in bar:
         if outcome.record is not None:
             records.append(outcome.record)
             counts[outcome.status] += 1
+            if outcome.status == "sampled" and outcome.record.get("repair"):
+                repaired[outcome.id] = list(outcome.record["repair"])
+                tqdm.write(f"genanalysis: {outcome.id}: {'; '.join(repaired[outcome.id])}", file=sys.stderr)
         elif outcome.id in own:
             failed.append(outcome.problem)
             _report(outcome.problem)
@@ -326,5 +331,5 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
     ws.root.mkdir(parents=True, exist_ok=True)
     ws.write_shapes(records)
     ws.write_config(cfg)
-    return {"shapes": len(records), **counts, "failed": failed, "workspace": str(ws.root)}
+    return {"shapes": len(records), **counts, "failed": failed, "repaired": repaired, "workspace": str(ws.root)}
 

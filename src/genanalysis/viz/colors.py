@@ -39,10 +39,12 @@ class ScalarBar(NamedTuple):
 
 
 class Coloring(NamedTuple):
-    """Colours of n items and, when they encode a scalar, its bar."""
+    """Colours of n items and, when they encode a scalar, its bar; when they encode
+    categories, the legend (name, rgb) of each."""
 
     rgb: np.ndarray  # (n, 3) float64 in [0, 1]
     scalar_bar: ScalarBar | None = None
+    legend: tuple[tuple[str, tuple[float, float, float]], ...] = ()
 
 
 def label_colors(labels: np.ndarray) -> Coloring:
@@ -62,7 +64,10 @@ def label_colors(labels: np.ndarray) -> Coloring:
     labels = labels.astype(np.int64)
     rgb = PALETTE[np.mod(labels, len(PALETTE))]
     rgb[labels < 0] = MISSING
-    return Coloring(rgb)
+    legend = tuple((f"part {k}" if k >= 0 else "unlabelled",
+                    tuple(float(c) for c in (PALETTE[k % len(PALETTE)] if k >= 0 else MISSING)))
+                   for k in np.unique(labels).tolist())
+    return Coloring(rgb, legend=legend)
 
 
 def scalar_colors(values: np.ndarray, vmin: float | None = None, vmax: float | None = None,

@@ -136,6 +136,41 @@ def read_mesh(path: Path, what: str = "reconstruction") -> tuple[np.ndarray, np.
     return v, f
 
 
+def read_labelled_input(ws: Workspace, shape_id: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """The input shape in the normalised frame with its part labels, from Stage IV's
+    WS/segmentation/ply/<id>.ply and WS/segmentation/input/<id>.npy.
+
+    Returns
+    -------
+    (vertices or points (v, 3) float64, faces (f, 3) int64 or None for a point cloud,
+    labels (f,) per face or (v,) per point, int64)
+    """
+    from plyfile import PlyData, PlyParseError
+
+    path = require(ws.segmentation_ply(shape_id), "labels")
+    try:
+        ply = PlyData.read(str(path))
+        vertex = ply["vertex"]
+        pts = np.column_stack([np.asarray(vertex[c], np.float64) for c in "xyz"])
+        faces = None
+        if "face" in ply and ply["face"].count:
+            faces = np.stack([np.asarray(f, np.int64) for f in ply["face"]["vertex_indices"]])
+    except (PlyParseError, OSError, ValueError, KeyError, IndexError, TypeError, struct.error, EOFError) as err:
+        raise WorkspaceError(f"not a readable PLY ({type(err).__name__}: {err})", path) from None
+    if faces is not None and (faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= len(pts)):
+        raise WorkspaceError("faces must be triangles indexing the vertices", path)
+    lpath = require(ws.segmentation_input_labels(shape_id), "labels")
+    try:
+        labels = np.load(lpath, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as err:
+        raise WorkspaceError(f"not a readable .npy ({err})", lpath) from None
+    want = len(faces) if faces is not None else len(pts)
+    if labels.ndim != 1 or len(labels) != want or not np.issubdtype(labels.dtype, np.integer):
+        raise WorkspaceError(f"needs {want} integer labels (one per {'face' if faces is not None else 'point'}), "
+                             f"got shape {labels.shape} dtype {labels.dtype}", lpath)
+    return pts, faces, labels.astype(np.int64)
+
+
 def read_analysis(ws: Workspace, shape_id: str, with_D: bool = False) -> Analysis:
     """Samples, fields and eigenvalues (and D) of WS/analysis/<id>.npz, shapes checked."""
     path = require(ws.analysis(shape_id), "analysis")

@@ -123,12 +123,13 @@ def weights_image(ws: Workspace, source: str, view: View, target: str | None = N
 
 
 def field_image(ws: Workspace, shape_id: str, view: View, index: int = 0) -> np.ndarray:
-    """Tangent-space vector field ``index`` (0 = smallest eigenvalue) of a shape."""
+    """Tangent-space vector field ``index`` (0 = smallest eigenvalue) of a shape; the title
+    names it by the same index."""
     an = data.read_analysis(ws, shape_id)
     if not 0 <= index < len(an.fields):
         raise WorkspaceError(f"field {index} asked, the analysis holds {len(an.fields)}", ws.analysis(shape_id))
     return render_vectors(an.points, an.fields[index], view,
-                          title=f"{shape_id}: field {index + 1}, λ={_fmt(an.eigenvalues[index])}")
+                          title=f"{shape_id}: field {index}, λ={_fmt(an.eigenvalues[index])}")
 
 
 def distance_image(ws: Workspace, shape_id: str, view: View, sample: int = 0) -> np.ndarray:

@@ -93,21 +93,25 @@ def _check_points(points: np.ndarray, name: str = "points") -> np.ndarray:
 def _rgb(colors: Coloring | np.ndarray | None, n: int, what: str) -> tuple[np.ndarray, object]:
     if colors is None:
         return np.tile(NEUTRAL, (n, 1)), None
-    bar = colors.scalar_bar if isinstance(colors, Coloring) else None
+    bar = colors if isinstance(colors, Coloring) else None
     rgb = np.asarray(colors.rgb if isinstance(colors, Coloring) else colors, dtype=np.float64)
     if rgb.shape != (n, 3):
         raise InputError(f"colours must be ({n}, 3) for {n} {what}, got shape {rgb.shape}")
     return np.clip(rgb, 0.0, 1.0), bar
 
 
-def _figure(view: View, bar, title: str | None):
+def _figure(view: View, coloring: Coloring | None, title: str | None):
+    """Figure and 3-D axes of a picture; the title, the scalar bar or the legend of
+    ``coloring``, with text sized in proportion to the picture (8 pt at 320 px)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     dpi = 100
     fig = Figure(figsize=(view.size / dpi, view.size / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
-    right = 0.84 if bar is not None else 1.0
+    text = 8.0 * view.size / 320
+    bar = coloring.scalar_bar if coloring is not None else None
+    right = 0.80 if bar is not None else 1.0
     top = 0.93 if title else 1.0
     ax = fig.add_axes((0.0, 0.0, right, top), projection="3d", facecolor="white")
     ax.set_proj_type("ortho")
@@ -119,18 +123,25 @@ def _figure(view: View, bar, title: str | None):
     ax.set_box_aspect((1, 1, 1), zoom=1.45)
     ax.set_axis_off()
     if title:
-        fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=8)
+        fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=text)
+    if coloring is not None and coloring.legend:
+        from matplotlib.patches import Patch
+
+        fig.legend(handles=[Patch(facecolor=rgb, edgecolor="#666", label=name) for name, rgb in coloring.legend],
+                   loc="lower left", fontsize=0.85 * text, frameon=False, handlelength=1.0,
+                   ncol=max(1, (len(coloring.legend) + 5) // 6), borderaxespad=0.2, columnspacing=0.8)
     if bar is not None:
         import matplotlib
         from matplotlib.cm import ScalarMappable
         from matplotlib.colors import Normalize
 
-        cax = fig.add_axes((0.86, 0.15, 0.035, 0.7))
+        cax = fig.add_axes((0.81, 0.15, 0.035, 0.7))
         sm = ScalarMappable(Normalize(bar.vmin, bar.vmax), matplotlib.colormaps[bar.cmap])
         cb = fig.colorbar(sm, cax=cax)
-        cb.ax.tick_params(labelsize=6)
+        cb.ax.tick_params(labelsize=0.75 * text)
+        cb.formatter.set_powerlimits((-2, 3))  # long tick labels in scientific form stay inside the picture
         if bar.label:
-            cb.set_label(bar.label, fontsize=7)
+            cb.set_label(bar.label, fontsize=0.85 * text)
     return fig, ax
 
 

@@ -134,7 +134,13 @@ def make_synthetic_workspace(root: str | Path, count: int = 4, n: int = 400, see
             atomic_save_npz(ws.analysis(sid), points=pts, fields=fields, eigenvalues=np.array([0.01, 0.05, 0.2]),
                             D=dist.astype(np.float32), neighbors=nb)
         if "segmentation" in stages:
+            from genanalysis.io.writers import write_ply
+
             atomic_save_npy(ws.segmentation_labels(sid), labels.astype(np.int64))
+            mesh = _mesh(boxes)  # 12 faces a box: the top, then the four legs
+            face_labels = np.minimum(np.arange(len(mesh.faces)) // 12, 1)
+            atomic_save_npy(ws.segmentation_input_labels(sid), face_labels)
+            write_ply(ws.segmentation_ply(sid), mesh.vertices, mesh.faces, labels=face_labels, label_on="face")
     if "segmentation" in stages:
         atomic_write_json(ws.segmentation_summary, {"num_parts": 2, "iou": {sid: 0.9 - 0.05 * k
                                                                           for k, sid in enumerate(ids)}})
@@ -169,7 +175,7 @@ def make_synthetic_workspace(root: str | Path, count: int = 4, n: int = 400, see
         for step in range(0, 200, 10):
             data = 0.05 * np.exp(-step / 60) + 1e-3
             kl = "" if step % 40 == 10 else f"{0.5 / (1 + step):.6g}"
-            reg = f"{0.02 * np.exp(-step / 100):.6g}"
+            reg = f"{0.02 * np.exp(-step / 100):.6g}" if step % 20 == 0 else ""  # computed every other row
             lines.append(f"{step},{data:.6g},{kl},{reg},{data + 1e-4:.6g},0.001")
         atomic_write_text(ws.train_log, "\n".join(lines) + "\n")
     if "metrics" in stages:
