@@ -64,6 +64,27 @@ def test_run_end_to_end_then_resume(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "procedural-gt correspondence error" in out and "co-seg mIoU" in out
 
+    # a copy that keeps no modification times, used from another folder, keeps its state
+    import os
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.copytree(root, moved, copy_function=shutil.copyfile)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    cwd = os.getcwd()
+    os.chdir(elsewhere)
+    try:
+        again = run_pipeline("builtin:chair:4", moved, _cfg(), log=lines.append)
+    finally:
+        os.chdir(cwd)
+    assert all(r.skipped for r in again), [r.name for r in again if not r.skipped]
+    assert json.loads((moved / "metrics.json").read_text()) == json.loads(ws.metrics_json.read_text())
+    # another collection in this workspace is refused, before anything is written
+    before = ws.shapes_json.read_text()
+    assert main(["run", "--data", "builtin:table:3", "--workspace", str(root), "--preset", "tiny"]) == 2
+    assert "holds another collection" in capsys.readouterr().err and ws.shapes_json.read_text() == before
+
 
 def test_run_bad_override(tmp_path, capsys):
     code = main(["run", "--data", "builtin:chair:2", "--workspace", str(tmp_path / "ws"), "--preset", "tiny",
@@ -153,6 +174,17 @@ def test_evaluate_help_lists_every_protocol(capsys, monkeypatch):
         main(["evaluate", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert all(name in out for name in PROTOCOLS)
+
+
+def test_every_flag_of_every_command_has_help_text():
+    import argparse
+
+    from genanalysis.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [f"{name} {a.option_strings or a.dest}" for name, p in sub.choices.items() for a in p._actions
+               if not a.help]
+    assert missing == []
 
 
 def test_run_on_a_grown_collection_codes_analyses_and_segments_the_new_shapes(tmp_path):

@@ -139,13 +139,25 @@ def test_analysis_outputs(ws):
 
 
 
-def test_analysis_is_redone_after_a_new_reconstruction(ws, tmp_path):
+def test_analysis_is_redone_after_a_new_reconstruction_or_setting_and_not_after_a_copy(ws, tmp_path):
+    # a copy that keeps no modification times keeps its state: the inputs' content is the same
+    plain = tmp_path / "plain"
+    shutil.copytree(ws.root, plain, copy_function=shutil.copyfile)
+    ids = [r["id"] for r in Workspace(plain).read_shapes()]
+    assert analyze_stage(plain, _cfg())["done"] == []
     cws = _copy(ws, tmp_path)
-    ids = [r["id"] for r in cws.read_shapes()]
     path = cws.reconstruction(ids[0])
-    path.write_bytes(path.read_bytes())  # newer than the analysis
+    path.write_bytes(path.read_bytes())  # newer, but the same: nothing to redo
+    assert analyze_stage(cws, _cfg())["done"] == []
+    mesh = trimesh.load(path, force="mesh")
+    mesh.apply_translation((1e-3, 0.0, 0.0))
+    mesh.export(path, file_type="ply")  # another reconstruction
     report = analyze_stage(cws, _cfg())
     assert report["done"] == [ids[0]] and sorted(report["skipped"]) == sorted(ids[1:])
+    # a changed analysis setting redoes every analysis, and the new setting is what they hold
+    report = analyze_stage(cws, apply_overrides(_cfg(), ["analysis.num_points=60"]))
+    assert sorted(report["done"]) == sorted(ids)
+    assert all(len(np.load(cws.analysis(i))["points"]) == 60 for i in ids)
 
 
 def test_stage_model_folds_weight_norm_exactly(ws):
@@ -283,12 +295,15 @@ def test_segment_given_parts_and_no_tanal(ws, tmp_path):
     for i in report["ids"]:
         np.testing.assert_array_equal(np.load(cws.segmentation_overseg(i)), d_segs[i])
     assert any(not np.array_equal(angle_segs[i], d_segs[i]) for i in report["ids"])
-    # a newer analysis makes the segmentation stale
+    # an analysis redone to the same content leaves the segmentation current; a changed one does not
+    first = report["ids"][0]
     assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is True
-    analyze_stage(cws, _cfg(), shape_ids=[report["ids"][0]], force=True)
+    analyze_stage(cws, _cfg(), shape_ids=[first], force=True)
+    assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is True
+    arrays = dict(np.load(cws.analysis(first)))
+    np.savez(cws.analysis(first), **(arrays | {"D": arrays["D"] * 1.01}))
     assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is False
     # ... and its matches: they are redone, the others kept
-    first = report["ids"][0]
     redo = match_stage(cws, _cfg())
     assert redo["done"] and all(first in p.split(":") for p in redo["done"])
     assert all(first not in p.split(":") for p in redo["skipped"])

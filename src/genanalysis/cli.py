@@ -311,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("info", help="detect the format of a file or dataset folder and summarise it")
-    p.add_argument("path")
+    p.add_argument("path", help="a mesh or point-cloud file, a dataset folder, or builtin:<family>[:<count>]")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-check", action="store_true", help="list a folder's shapes without reading each one")
     p.set_defaults(func=cmd_info)
@@ -327,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("prepare", help="normalise shapes and sample SDF values into a workspace")
     p.add_argument("data", help="dataset folder, file, or builtin:<family>[:<count>]")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--test-count", type=int, metavar="N",
                    help="last N shapes (id order) form the test split, unless the source has official splits")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
@@ -336,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_prepare)
 
     p = sub.add_parser("train", help="train the auto-decoder (Stage I)")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     _add_config_args(p)
     p.add_argument("--max-steps", type=int, help="stop after this many steps in total")
     p.add_argument("--resume", action="store_true",
@@ -345,14 +345,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("fit", help="fit latent codes of shapes with the weights frozen")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--shapes", help="comma-separated ids (default: the test split)")
     _add_config_args(p)
     _add_shard_args(p)
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("reconstruct", help="marching-cubes meshes of g(., z) = 0")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--shapes", help="comma-separated ids (default: all with a code)")
     p.add_argument("--resolution", type=int, help="grid resolution (default: the config's)")
     _add_config_args(p)
@@ -360,16 +360,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_reconstruct)
 
     p = sub.add_parser("interpolate", help="meshes along the segment between two shapes' codes")
-    p.add_argument("--workspace", required=True)
-    p.add_argument("--source", required=True)
-    p.add_argument("--target", required=True)
-    p.add_argument("--steps", type=int, default=5)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p.add_argument("--source", required=True, metavar="ID", help="shape id at t = 0")
+    p.add_argument("--target", required=True, metavar="ID", help="shape id at t = 1")
+    p.add_argument("--steps", type=int, default=5, help="meshes along the code segment, ends included (default 5)")
     p.add_argument("--out", help="folder (default: WS/interpolations/<src>__<tgt>)")
     _add_config_args(p)
     p.set_defaults(func=cmd_interpolate)
 
     p = sub.add_parser("evaluate", help="compute a metric and add it to WS/metrics.json")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--protocol", "--metric", dest="protocol", default="chamfer-l2",
                    help=f"one of {', '.join(PROTOCOL_NAMES)} (default chamfer-l2, alias chamfer)")
     p.add_argument("--gt", help="ground-truth folder where the protocol needs one")
@@ -377,21 +377,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("tto", help="test-time optimisation around the fitted test codes")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--shapes", help="comma-separated ids (default: the test split)")
     p.add_argument("--no-weighting", action="store_true", help="ablation: w = 1 in the ball")
     _add_config_args(p)
     p.set_defaults(func=cmd_tto)
 
     p = sub.add_parser("analyze", help="Stage II: variation fields and distance matrix D per shape")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--shapes", help="comma-separated ids (default: all with a code)")
     _add_config_args(p)
     _add_shard_args(p)
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("match", help="Stage III: dense correspondences with confidence between shapes")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--pairs", metavar="A:B,C:D",
                    help="ordered pairs (default: each shape's match.neighbours nearest codes, both directions)")
     _add_config_args(p)
@@ -399,19 +399,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_match)
 
     p = sub.add_parser("segment", help="Stage IV: consistent part labels over the analysed collection")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--parts", type=int, metavar="K", help="number of parts (default: the config's, else automatic)")
     p.add_argument("--force", action="store_true", help="redo even if the segmentation is up to date")
     _add_config_args(p)
     p.set_defaults(func=cmd_segment)
 
     p = sub.add_parser("export-labels", help="write <id>.txt, one part label per input point or face")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--out", metavar="DIR", help="folder (default: WS/segmentation/export)")
     p.set_defaults(func=cmd_export_labels)
 
     p = sub.add_parser("transfer-labels", help="carry part labels of source shapes to every other shape")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--source", required=True, metavar="ID[,ID...]", help="labelled source shape(s)")
     p.add_argument("--labels", required=True, metavar="DIR", help="folder of <id>.txt, one label per input point/face")
     p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
@@ -419,8 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_transfer_labels)
 
     p = sub.add_parser("transfer-keypoints", help="carry keypoints of a source shape to every other shape")
-    p.add_argument("--workspace", required=True)
-    p.add_argument("--source", required=True, metavar="ID")
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p.add_argument("--source", required=True, metavar="ID", help="the labelled source shape")
     p.add_argument("--keypoints", required=True, metavar="FILE.json",
                    help='{"keypoints": [{"name"/"semantic_id", "xyz"}]} or KeypointNet annotations')
     p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
@@ -428,8 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_transfer_keypoints)
 
     p = sub.add_parser("transfer-attribute", help="carry a per-point/vertex/face array of a source to every other shape")
-    p.add_argument("--workspace", required=True)
-    p.add_argument("--source", required=True, metavar="ID")
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p.add_argument("--source", required=True, metavar="ID", help="the labelled source shape")
     p.add_argument("--values", required=True, metavar="FILE.npy", help="one row per input point/vertex (or face)")
     p.add_argument("--on", choices=["points", "vertices", "faces"], help="what the rows are (default: by count)")
     p.add_argument("--name", help="output name (default: the file's stem)")
@@ -439,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="all stages end to end, resuming whatever is already done")
     p.add_argument("--data", required=True, help="dataset folder or builtin:<family>[:<count>]")
-    p.add_argument("--workspace", required=True)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--force", action="store_true", help="redo every stage")
     _add_config_args(p)
     p.set_defaults(func=cmd_run)
@@ -457,8 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", help="one PNG of one shape's stage output")
     _add_workspace_positional(p)
-    p.add_argument("--shape", required=True, metavar="ID")
-    p.add_argument("--what", required=True, choices=["labels", "weights", "field", "recon", "distance"])
+    p.add_argument("--shape", required=True, metavar="ID", help="the shape to draw")
+    p.add_argument("--what", required=True, choices=["labels", "weights", "field", "recon", "distance"],
+                   help="part labels, match weights, a tangent-space field, the reconstruction, or a row of D")
     p.add_argument("--out", metavar="FILE.png", help="the picture (default WS/render/<shape>_<what>.png)")
     p.add_argument("--target", metavar="ID", help="match target for --what weights (default: the best)")
     p.add_argument("--index", type=int, default=0, help="field index (field) or sample index (distance)")

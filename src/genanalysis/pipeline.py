@@ -75,10 +75,6 @@ def _has_test_shapes(ws: Workspace) -> bool:
     return any(r.get("split") == "test" for r in ws.read_shapes())
 
 
-def _tto_done(ws: Workspace) -> bool:
-    return ws.tto_checkpoint.exists() and ws.tto_checkpoint.stat().st_mtime >= ws.last_checkpoint.stat().st_mtime
-
-
 def _is_procedural(ws: Workspace) -> bool:
     records = ws.read_shapes()
     return bool(records) and all(r.get("format") == "procedural" for r in records)
@@ -101,7 +97,7 @@ def _worked(report: dict[str, Any]) -> bool:
 def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable[[str], None] = print,
                  force: bool = False) -> list[StageResult]:
     """Run every stage on ``data`` into ``workspace`` (see the module docstring)."""
-    from genanalysis.aaap.tto import tto_stage
+    from genanalysis.aaap.tto import tto_done, tto_stage
     from genanalysis.analysis.stage import analyze_stage
     from genanalysis.evaluation.stage import evaluate_stage
     from genanalysis.matching.stage import match_stage
@@ -136,7 +132,7 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
           skip=not force and _training_done(ws, cfg))
     stage("fit", lambda: fit_stage(ws.root, cfg, force=force))
     stage("tto", lambda: {"done": [tto_stage(ws.root, cfg)["checkpoint"]]},
-          skip=not cfg.tto.enabled or not _has_test_shapes(ws) or (not force and _tto_done(ws)))
+          skip=not cfg.tto.enabled or not _has_test_shapes(ws) or (not force and tto_done(ws, cfg)))
     stage("reconstruct", lambda: reconstruct_stage(ws.root, cfg, force=force))
     stage("analyze", lambda: analyze_stage(ws.root, cfg, force=force))
     match = stage("match", lambda: match_stage(ws.root, cfg, force=force))

@@ -13,6 +13,7 @@ into mu). The codes stay fixed; the fine-tuned weights are written to
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from genanalysis import provenance
 from genanalysis.aaap.regularizer import regularizer_from_seeds, unit_ball
 from genanalysis.config import Config
 from genanalysis.errors import InputError, TrainingError, WorkspaceError
@@ -109,6 +111,28 @@ def _read_code(ws: Workspace, shape_id: str, q: int) -> np.ndarray:
     return code
 
 
+def tto_record(ws: Workspace, cfg: Config, ids: list[str]) -> str:
+    """What tto.pt is made from: the trained checkpoint, the codes of the shapes optimised
+    around and the TTO settings (:mod:`genanalysis.provenance`)."""
+    return provenance.record("tto/1", {"model": ws.last_checkpoint} | {f"code {i}": ws.latent(i) for i in ids},
+                             {"tto": dataclasses.asdict(cfg.tto), "ids": list(ids)})
+
+
+def tto_done(ws: Workspace, cfg: Config) -> bool:
+    """tto.pt loads and was made from the current checkpoint, test codes and settings."""
+    from genanalysis.model.checkpoint import load_checkpoint
+    from genanalysis.model.data import select_shapes
+
+    if not ws.tto_checkpoint.exists():
+        return False
+    try:
+        stored = load_checkpoint(ws.tto_checkpoint).get("tto", {}).get("provenance")
+        ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
+    except WorkspaceError:
+        return False
+    return stored == tto_record(ws, cfg, ids)
+
+
 def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None) -> dict[str, Any]:
     """Run TTO on the fitted test shapes and write ``WS/checkpoints/tto.pt``.
 
@@ -144,7 +168,8 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     state = load_checkpoint(ws.last_checkpoint, cfg)
     state["decoder"] = {k: v.detach().cpu() for k, v in model.decoder.state_dict().items()}
     state["tto"] = {"shape_ids": ids, "c1": result.c1, "c2": result.c2, "steps": cfg.tto.steps,
-                    "weight": cfg.tto.weight, "weighting": cfg.tto.weighting, "trained_step": model.step}
+                    "weight": cfg.tto.weight, "weighting": cfg.tto.weighting, "trained_step": model.step,
+                    "provenance": tto_record(ws, cfg, ids)}
     atomic_torch_save(ws.tto_checkpoint, state)
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=["step", "data", "reg", "total"])

@@ -17,6 +17,7 @@ eigen-fields of H = Mᵀ L M and the affine-fit distance D. Written to
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ import scipy.sparse.csgraph
 import torch
 import trimesh
 
+from genanalysis import provenance
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
 from genanalysis.progress import tqdm
@@ -149,8 +151,8 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
                   shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
     """Write WS/analysis/<id>.npz for every shape with a code (default) or ``shape_ids``.
 
-    Existing outputs are skipped unless ``force`` or older than the shape's code, reconstruction
-    or the checkpoint used. A shape that fails (no code, empty
+    An existing output is kept when it loads and was made from the same code, reconstruction,
+    decoder and settings (its stored :func:`analysis_record`), unless ``force``. A shape that fails (no code, empty
     reconstruction, several components, degenerate operator) is reported and skipped.
 
     Returns
@@ -163,7 +165,9 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     ws = Workspace(ws)
     todo = shard_items(ws.coded_ids(shape_ids, "analyse"), shard)
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
-    pending = [i for i in todo if force or _stale(ws, i)]
+    records = {i: analysis_record(ws, cfg, i) for i in todo}
+    pending = [i for i in todo if force or not is_readable(ws.analysis(i))
+               or provenance.stored_in_npz(ws.analysis(i)) != records[i]]
     report["skipped"] = [i for i in todo if i not in pending]
     if not pending:
         return report
@@ -185,20 +189,18 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
             report["failed"][shape_id] = message
             tqdm.write(f"genanalysis: skipped {shape_id}: {message}")
             continue
-        atomic_save_npz(ws.analysis(shape_id), **arrays)
+        atomic_save_npz(ws.analysis(shape_id), **arrays, provenance=provenance.as_array(records[shape_id]))
         report["done"].append(shape_id)
     return report
 
 
-def _stale(ws: Workspace, shape_id: str) -> bool:
-    """No analysis yet, or one older than the shape's code, reconstruction or the stage's checkpoint."""
-    path = ws.analysis(shape_id)
-    if not is_readable(path):
-        return True
-    made = path.stat().st_mtime_ns
+def analysis_record(ws: Workspace, cfg: Config, shape_id: str) -> str:
+    """What WS/analysis/<id>.npz is made from: the shape's code and reconstruction, the decoder
+    used (tto.pt when there is one) and the analysis settings (:mod:`genanalysis.provenance`)."""
     model = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
-    inputs = (ws.latent(shape_id), ws.reconstruction(shape_id), model)
-    return any(p.exists() and p.stat().st_mtime_ns > made for p in inputs)
+    return provenance.record("analysis/1", {"code": ws.latent(shape_id), "reconstruction": ws.reconstruction(shape_id),
+                                            "model": model},
+                             {"analysis": dataclasses.asdict(cfg.analysis), "resolution": cfg.reconstruct.resolution})
 
 
 def _check_connected(points: np.ndarray, k: int, allowed: int, path: Path) -> None:

@@ -16,6 +16,7 @@ carried point gets the index of the nearest target analysis sample. Written to
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ import scipy.sparse.csgraph
 import torch
 from scipy.spatial import cKDTree
 
+from genanalysis import provenance
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
 from genanalysis.progress import tqdm
@@ -128,13 +130,21 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
             "landed_fraction": np.float64(landed.mean())}
 
 
-def _stale(ws: Workspace, source: str, target: str) -> bool:
-    """No match file yet, or one older than either shape's analysis (its samples changed)."""
+def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
+    """What WS/matches/<source>__<target>.npz is made from: both analyses and codes, the decoder
+    and the settings that change a match (not ``neighbours``, which picks the pairs, nor
+    ``round_trip_tol``, applied when a match is read)."""
+    model = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
+    settings = {k: v for k, v in dataclasses.asdict(cfg.match).items() if k not in ("neighbours", "round_trip_tol")}
+    return provenance.record("match/1", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
+                                         "source code": ws.latent(source), "target code": ws.latent(target),
+                                         "model": model}, settings)
+
+
+def _stale(ws: Workspace, cfg: Config, source: str, target: str) -> bool:
+    """No readable match file yet, or one made from other inputs or settings."""
     path = ws.match(source, target)
-    if not is_readable(path):
-        return True
-    made = path.stat().st_mtime_ns
-    return any(ws.analysis(i).exists() and ws.analysis(i).stat().st_mtime_ns > made for i in (source, target))
+    return not is_readable(path) or provenance.stored_in_npz(path) != match_record(ws, cfg, source, target)
 
 
 def _stored_residual(path: Path) -> float | None:
@@ -257,7 +267,7 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     todo = shard_items(list(pairs), shard)
     report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}, "pairs": [f"{a}:{b}" for a, b in pairs],
                               "max_residual": None}
-    pending = [p for p in todo if force or _stale(ws, *p)]
+    pending = [p for p in todo if force or _stale(ws, cfg, *p)]
     if purpose == "match":
         for a, b in todo:
             if (a, b) not in pending and match_purpose(ws.match(a, b)) != "match":
@@ -286,7 +296,7 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
             report["failed"][name] = message
             tqdm.write(f"genanalysis: skipped pair {name}: {message}")
             continue
-        atomic_save_npz(path, **arrays)
+        atomic_save_npz(path, **arrays, provenance=provenance.as_array(match_record(ws, cfg, a, b)))
         residuals.append(float(arrays["max_residual"]))
         report["done"].append(name)
     report["max_residual"] = max(residuals) if residuals else None

@@ -19,6 +19,7 @@ from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 
+from genanalysis import provenance
 from genanalysis.config import Config, DataConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.io.shape import Shape
@@ -111,12 +112,18 @@ def _label_info(shape: Shape) -> dict[str, Any] | None:
             "base": getattr(shape, "label_base", None), "names": {str(k): v for k, v in shape.label_names.items()}}
 
 
+def _source_digest(path: str | Path) -> str | None:
+    """Content digest of a shape's source file (None for a folder or a missing file)."""
+    return provenance.file_digest(path) if Path(path).is_file() else None
+
+
 def _record(entry: Any, shape: Shape, prepared: PreparedShape) -> dict[str, Any]:
     source = str(entry.path)
     return {
         "id": entry.id,
         "source": source,
         "source_path": str(Path(source).resolve()),
+        "source_digest": _source_digest(source),
         "format": entry.format or shape.format,
         "category": entry.category if entry.category is not None else shape.category,
         "split": None,
@@ -248,6 +255,26 @@ def _check_workspace(ws: Workspace, cfg: Config, force: bool) -> None:
                                  "use --force to resample, or another workspace", ws.config_json)
 
 
+def _check_collection(ws: Workspace, entries: list[Any], force: bool) -> None:
+    """A workspace holds one collection, which may grow: refuse data that shares no shape with
+    it, or that gives one of its shapes another source file (``--force`` replaces it)."""
+    if force or not ws.shapes_json.exists():
+        return
+    old = ws.records_by_id()
+    if not old:
+        return
+    new = {e.id: e for e in entries}
+    hint = "use another --workspace, or --force to replace its results"
+    if not set(old) & set(new):
+        raise WorkspaceError(f"holds another collection ({len(old)} shapes, e.g. {next(iter(old))!r}; the data's "
+                             f"{len(new)} shapes, e.g. {next(iter(new))!r}, are none of them); {hint}", ws.shapes_json)
+    for i in sorted(set(old) & set(new)):
+        was, now = old[i].get("source_digest"), _source_digest(new[i].path)
+        if was is not None and now is not None and was != now:
+            raise WorkspaceError(f"shape {i!r} was prepared from another file than {new[i].path} (its content "
+                                 f"differs); {hint}", ws.shapes_json)
+
+
 def _report(line: str) -> None:
     tqdm.write(f"genanalysis: skipped {line}", file=sys.stderr)
 
@@ -304,6 +331,7 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
         raise InputError(f"shape ids are not unique ({', '.join(dup[:5])})", data)
     if cfg.data.test_count >= len(entries):
         raise ConfigError(f"test count {cfg.data.test_count} leaves no training shape ({len(entries)} shapes)")
+    _check_collection(ws, entries, force)
     own = {e.id for e in shard_items(entries, shard)}
     tasks = [_Task(e, cfg.data, str(ws.samples(e.id)), e.id in own, force) for e in entries]
 

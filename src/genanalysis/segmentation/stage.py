@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from genanalysis import provenance
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.progress import tqdm
-from genanalysis.workspace import (Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, load_arrays,
-                                   read_json)
+from genanalysis.workspace import (Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, is_readable,
+                                   load_arrays, read_json)
 
 
 def record_entry(record: dict[str, Any]):
@@ -136,7 +137,8 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
               if a != b and ws.match(a, b).exists() and match_purpose(ws.match(a, b)) == "match"]
     match_names = sorted(f"{a}__{b}" for a, b in linked)
     previous = read_json(ws.segmentation_summary) if ws.segmentation_summary.exists() else {}
-    if not force and previous and _up_to_date(ws, previous, ids, settings, match_names):
+    inputs = _inputs(ws, ids, match_names)
+    if not force and previous and _up_to_date(ws, previous, ids, settings, match_names, inputs):
         return {"num_parts": previous["num_parts"], "ids": ids, "skipped": True,
                 "failed": previous.get("failed", {})}
     # over-segments depend on the distance cue, m and k only: reuse them when those are unchanged
@@ -160,8 +162,8 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         D = shape_distance(a, sc.tangent_cue)
         seg_path = ws.segmentation_overseg(shape_id)
         seg = None
-        if same_cue and not force and seg_path.exists() \
-                and seg_path.stat().st_mtime_ns >= ws.analysis(shape_id).stat().st_mtime_ns:
+        same_analysis = (previous.get("inputs") or {}).get(f"analysis/{shape_id}") == inputs[f"analysis/{shape_id}"]
+        if same_cue and same_analysis and not force and seg_path.exists():
             seg = stored_oversegments(seg_path, len(a["points"]), min(m, len(a["points"])))
         if seg is None:
             seg = oversegment(D, a["points"], min(m, len(a["points"])), k=cfg.analysis.k)
@@ -192,21 +194,27 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
             tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
     summary = {"num_parts": int(result.num_parts), "ids": ids, "label_counts": per_shape,
                "matches_used": len(correspondences), "matches": match_names, "settings": settings, "failed": failed,
-               "k_scores": result.k_scores.tolist()}
+               "k_scores": result.k_scores.tolist(), "inputs": inputs}
     atomic_write_json(ws.segmentation_summary, summary)
     return {"num_parts": int(result.num_parts), "ids": ids, "skipped": False, "failed": failed,
             "done": ids}
 
 
-def _up_to_date(ws: Workspace, summary: dict, ids: list[str], settings: dict, match_names: list[str]) -> bool:
-    """Whether summary.json was made from the same shapes, settings and matches, after all of them."""
+def _inputs(ws: Workspace, ids: list[str], match_names: list[str]) -> dict[str, str | None]:
+    """Content digest of every analysis and match Stage IV reads (:mod:`genanalysis.provenance`)."""
+    return {f"analysis/{i}": provenance.file_digest(ws.analysis(i)) for i in ids} | \
+        {f"matches/{m}": provenance.file_digest(ws.matches_dir / f"{m}.npz") for m in match_names}
+
+
+def _up_to_date(ws: Workspace, summary: dict, ids: list[str], settings: dict, match_names: list[str],
+                inputs: dict[str, str | None]) -> bool:
+    """Whether summary.json was made from the same shapes, settings, analyses and matches."""
     if summary.get("ids") != ids or summary.get("settings") != settings or summary.get("matches") != match_names:
         return False
-    if not all(ws.segmentation_labels(i).exists() for i in ids):
+    outputs = [p for i in ids for p in (ws.segmentation_labels(i), ws.segmentation_overseg(i))]
+    if not all(is_readable(p) for p in outputs):  # a damaged output is made again
         return False
-    made = ws.segmentation_summary.stat().st_mtime_ns
-    inputs = [ws.analysis(i) for i in ids] + [ws.matches_dir / f"{m}.npz" for m in match_names]
-    return all(p.stat().st_mtime_ns <= made for p in inputs)
+    return summary.get("inputs") == inputs
 
 
 def _write_input_labels(ws: Workspace, cfg: Config, record: dict[str, Any], sample_points: np.ndarray,
