@@ -20,7 +20,8 @@ from genanalysis.config import Config, preset
 from genanalysis.errors import GenAnalysisError
 from genanalysis.evaluation.stage import evaluate_stage
 from genanalysis.evaluation.table import format_table
-from genanalysis.pipeline import apply_overrides, run_pipeline
+from genanalysis.config import apply_overrides
+from genanalysis.pipeline import run_pipeline
 from genanalysis.workspace import Workspace, read_json
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"

@@ -18,7 +18,8 @@ import numpy as np
 
 from genanalysis.evaluation.coseg import coseg_daenet, coseg_vote
 from genanalysis.evaluation.keypoints import pck_keypointnet
-from genanalysis.evaluation.label_transfer import knn_vote_labels, label_transfer_pdc
+from genanalysis.evaluation.label_transfer import label_transfer_pdc
+from genanalysis.transfer.vote import knn_vote_labels
 from genanalysis.evaluation.region_transfer import region_transfer_bsrc, transfer_regions_by_points
 from genanalysis.evaluation.table import format_table
 

@@ -19,7 +19,7 @@ import time
 import _realbench as rb
 
 from genanalysis.evaluation.ladder import ladder
-from genanalysis.pipeline import apply_overrides
+from genanalysis.config import apply_overrides
 from genanalysis.workspace import Workspace
 
 

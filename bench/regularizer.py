@@ -51,7 +51,8 @@ from tqdm import tqdm
 
 from genanalysis.config import Config, preset
 from genanalysis.evaluation.table import format_table
-from genanalysis.pipeline import apply_overrides, run_pipeline
+from genanalysis.config import apply_overrides
+from genanalysis.pipeline import run_pipeline
 from genanalysis.workspace import Workspace, read_json
 
 
@@ -142,7 +143,7 @@ def field_residuals(ws: Workspace, cfg: Config, codes: int, seed: int) -> dict[s
     from genanalysis.aaap.neighbors import knn_neighborhoods
     from genanalysis.aaap.regularizer import constrained_displacements, robust_residual, unit_ball
     from genanalysis.aaap.surface import newton_project, sdf_gradients
-    from genanalysis.analysis.stage import load_stage_model
+    from genanalysis.model.checkpoint import load_stage_model
 
     rc = cfg.regularizer
     model = load_stage_model(ws, cfg, "cpu")

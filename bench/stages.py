@@ -39,7 +39,7 @@ from genanalysis.matching.stage import match_stage
 from genanalysis.model.fit import fit_stage
 from genanalysis.model.reconstruct import reconstruct_stage
 from genanalysis.model.train import train_stage
-from genanalysis.pipeline import apply_overrides
+from genanalysis.config import apply_overrides
 from genanalysis.sdf.prepare import prepare_stage
 from genanalysis.segmentation.stage import segment_stage
 from genanalysis.workspace import Workspace

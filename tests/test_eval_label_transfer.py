@@ -6,12 +6,8 @@ import numpy as np
 import pytest
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation.label_transfer import (
-    choose_sources,
-    index_vote_labels,
-    knn_vote_labels,
-    label_transfer_pdc,
-)
+from genanalysis.evaluation.label_transfer import choose_sources, label_transfer_pdc
+from genanalysis.transfer.vote import index_vote_labels, knn_vote_labels
 
 
 def _brute_vote(query, src, labels, k, tau, w=None):

@@ -102,7 +102,7 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
     assert rows["samples"]["mean"] > rows["trivial k-means"]["mean"]
     # the No-TanAnal ablation's over-segments are made from its own cue, not read from the workspace
     from genanalysis.evaluation.ladder import _Collection
-    from genanalysis.pipeline import apply_overrides
+    from genanalysis.config import apply_overrides
     from genanalysis.segmentation.overseg import oversegment
     from genanalysis.segmentation.stage import shape_distance
 

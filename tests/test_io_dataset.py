@@ -168,7 +168,7 @@ def test_load_unknown_entry_format(tmp_path):
 
 
 def test_procedural_folder_delegates(tmp_path):
-    folder_mod = pytest.importorskip("genanalysis.procedural.folder")
+    from genanalysis.procedural import folder as folder_mod
     make = pytest.importorskip("genanalysis.procedural.make")
     make.make_shapes("chair", 3, 0, tmp_path / "chairs")
     manifest = json.loads((tmp_path / "chairs" / "manifest.json").read_text())

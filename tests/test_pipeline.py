@@ -10,7 +10,8 @@ import pytest
 from genanalysis.cli import main
 from genanalysis.config import preset
 from genanalysis.errors import ConfigError
-from genanalysis.pipeline import apply_overrides, run_pipeline
+from genanalysis.config import apply_overrides
+from genanalysis.pipeline import run_pipeline
 from genanalysis.workspace import Workspace
 
 

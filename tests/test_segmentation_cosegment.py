@@ -6,6 +6,7 @@ import pytest
 import scipy.sparse
 
 from genanalysis.analysis import affine_fit_distance
+from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.spectral import eigengap_num_parts, kmeans_parts, normalize_rows
 from genanalysis.segmentation import (
@@ -14,7 +15,6 @@ from genanalysis.segmentation import (
     cosegment,
     farthest_point_centres,
     fps_radii,
-    knn_graph,
     oversegment,
     segment_adjacency,
     soft_kmeans,

@@ -8,7 +8,8 @@ from scipy.spatial import cKDTree
 
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.errors import ConfigError, InputError
-from genanalysis.segmentation import knn_graph, oversegment, segment_adjacency
+from genanalysis.aaap.neighbors import knn_graph
+from genanalysis.segmentation import oversegment, segment_adjacency
 
 
 def two_box_shape(n, rng):

@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import socket
-import sys
-import types
 
 import numpy as np
 import pytest
@@ -140,6 +138,8 @@ def test_regularizer_hook_weight_schedule_and_log(tmp_path):
 
 
 def test_regularizer_enabled_builds_the_aaap_term(tmp_path, monkeypatch):
+    import genanalysis.model.train as train_module
+
     ws = make_workspace(tmp_path / "ws")
     cfg = tiny(steps=3)
     cfg.regularizer.enabled, cfg.regularizer.every = True, 1
@@ -149,15 +149,10 @@ def test_regularizer_enabled_builds_the_aaap_term(tmp_path, monkeypatch):
         seen["surface"] = surface
         return GradNormTerm()
 
-    fake = types.ModuleType("genanalysis.aaap.regularizer")
-    fake.make_training_regularizer = make_training_regularizer
-    monkeypatch.setitem(sys.modules, "genanalysis.aaap.regularizer", fake)
+    monkeypatch.setattr(train_module, "make_training_regularizer", make_training_regularizer)
     train_stage(ws, cfg)
     assert seen["surface"].shape == (4, 600, 3)
     assert all(float(r["reg"]) > 0 for r in read_log(ws))
-    monkeypatch.setitem(sys.modules, "genanalysis.aaap.regularizer", None)  # import fails
-    with pytest.raises(ConfigError, match="regularizer.enabled"):
-        train_stage(ws, cfg)
 
 
 def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):

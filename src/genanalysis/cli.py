@@ -41,7 +41,7 @@ def _resolve_config(args: argparse.Namespace, ws_path: str | Path | None):
         cfg = preset("cpu")
     if getattr(args, "device", None):
         cfg.device = args.device
-    from genanalysis.pipeline import apply_overrides
+    from genanalysis.config import apply_overrides
 
     return apply_overrides(cfg.validate(), getattr(args, "set", None))
 
@@ -158,7 +158,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_tto(args: argparse.Namespace) -> int:
-    from genanalysis.aaap.tto import tto_stage
+    from genanalysis.model.tto import tto_stage
 
     cfg = _resolve_config(args, args.workspace)
     if args.no_weighting:

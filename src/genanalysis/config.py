@@ -468,3 +468,32 @@ def load_config(path: str | Path) -> Config:
     except json.JSONDecodeError as err:
         raise ConfigError(f"not valid JSON ({err.msg} at line {err.lineno})", path) from None
     return Config.from_dict(data, str(path)).validate()
+
+
+def apply_overrides(cfg: Config, items: list[str] | None) -> Config:
+    """``["segment.tangent_cue=false", "analysis.num_points=500"]`` applied to ``cfg`` (validated).
+
+    Values are read as JSON (``false``, ``3``, ``0.5``, ``null``, ``"text"``), else taken as strings.
+    Raises ConfigError for a malformed item or an unknown key.
+    """
+    if not items:
+        return cfg
+    data = cfg.to_dict()
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise ConfigError(f"--set {item}: unknown section {part!r}")
+            node = node[part]
+        if parts[-1] not in node:
+            raise ConfigError(f"--set {item}: unknown key {key!r}")
+        node[parts[-1]] = value
+    return Config.from_dict(data, "--set").validate()

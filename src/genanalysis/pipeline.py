@@ -10,14 +10,23 @@ coseg-vote / coseg-daenet for sources with part labels).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from genanalysis.analysis.stage import analyze_stage
 from genanalysis.config import Config
-from genanalysis.errors import ConfigError
+from genanalysis.errors import ConfigError, WorkspaceError
+from genanalysis.evaluation.stage import evaluate_stage
+from genanalysis.matching.stage import match_stage
+from genanalysis.model.checkpoint import load_checkpoint
+from genanalysis.model.fit import fit_stage
+from genanalysis.model.reconstruct import reconstruct_stage
+from genanalysis.model.train import train_stage, training_checkpoints
+from genanalysis.model.tto import tto_done, tto_stage
+from genanalysis.sdf.prepare import prepare_stage
+from genanalysis.segmentation.stage import export_labels, segment_stage
 from genanalysis.workspace import Workspace, read_json
 
 
@@ -29,40 +38,8 @@ class StageResult:
     failed: tuple[str, ...] = ()
 
 
-def apply_overrides(cfg: Config, items: list[str] | None) -> Config:
-    """``["segment.tangent_cue=false", "analysis.num_points=500"]`` applied to ``cfg`` (validated).
-
-    Values are read as JSON (``false``, ``3``, ``0.5``, ``null``, ``"text"``), else taken as strings.
-    Raises ConfigError for a malformed item or an unknown key.
-    """
-    if not items:
-        return cfg
-    data = cfg.to_dict()
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set expects key=value, got {item!r}")
-        try:
-            value: Any = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        node = data
-        parts = key.split(".")
-        for part in parts[:-1]:
-            if not isinstance(node.get(part), dict):
-                raise ConfigError(f"--set {item}: unknown section {part!r}")
-            node = node[part]
-        if parts[-1] not in node:
-            raise ConfigError(f"--set {item}: unknown key {key!r}")
-        node[parts[-1]] = value
-    return Config.from_dict(data, "--set").validate()
-
-
 def _training_done(ws: Workspace, cfg: Config) -> bool:
     """last.pt loads and has reached train.steps (a damaged or missing one is trained on)."""
-    from genanalysis.errors import WorkspaceError
-    from genanalysis.model.checkpoint import load_checkpoint  # torch: loaded only when a stage runs
-
     if not ws.last_checkpoint.exists():
         return False
     try:
@@ -97,15 +74,6 @@ def _worked(report: dict[str, Any]) -> bool:
 def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable[[str], None] = print,
                  force: bool = False) -> list[StageResult]:
     """Run every stage on ``data`` into ``workspace`` (see the module docstring)."""
-    from genanalysis.aaap.tto import tto_done, tto_stage
-    from genanalysis.analysis.stage import analyze_stage
-    from genanalysis.evaluation.stage import evaluate_stage
-    from genanalysis.matching.stage import match_stage
-    from genanalysis.model.fit import fit_stage
-    from genanalysis.model.reconstruct import reconstruct_stage
-    from genanalysis.model.train import train_stage, training_checkpoints
-    from genanalysis.sdf.prepare import prepare_stage
-    from genanalysis.segmentation.stage import export_labels, segment_stage
 
     ws = Workspace(workspace)
     results: list[StageResult] = []

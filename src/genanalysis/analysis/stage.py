@@ -28,31 +28,18 @@ import torch
 import trimesh
 
 from genanalysis import provenance
+from genanalysis.aaap.neighbors import knn_graph
+from genanalysis.aaap.operator import aaap_operator
+from genanalysis.aaap.surface import farthest_point_sampling, marching_cubes_points, newton_project, sdf_gradients
+from genanalysis.analysis.distance import affine_fit_distance
+from genanalysis.analysis.variation import variation_fields
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
+from genanalysis.model.device import resolve_device
+from genanalysis.model.reconstruct import read_latent
 from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
-
-
-def load_stage_model(ws: Workspace, cfg: Config, device: torch.device | str = "cpu"):
-    """The decoder later stages use: ``WS/checkpoints/tto.pt`` when it exists, else ``last.pt``.
-
-    Weight-norm parametrisations are folded into plain weights (same function, no
-    per-call recomputation of the normalised weights: the frozen decoder is evaluated
-    thousands of times in Stages II-III).
-    """
-    from torch.nn.utils import parametrize
-
-    from genanalysis.model.checkpoint import load_trained
-
-    path = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
-    model = load_trained(ws, cfg, device, path=path)
-    for module in list(model.decoder.modules()):
-        if parametrize.is_parametrized(module):
-            for name in list(module.parametrizations.keys()):
-                parametrize.remove_parametrizations(module, name, leave_parametrized=True)
-    model.decoder.requires_grad_(False)
-    return model
 
 
 def shape_seed(shape_id: str, seed: int = 0) -> int:
@@ -95,7 +82,6 @@ def surface_samples(sdf, z: torch.Tensor, mesh: trimesh.Trimesh | None, n: int, 
     -------
     (n, 3) float64 array.
     """
-    from genanalysis.aaap.surface import farthest_point_sampling, marching_cubes_points, newton_project
 
     if mesh is None:
         p = marching_cubes_points(sdf, z, n, resolution=resolution, newton_steps=newton_steps, seed=seed)
@@ -116,10 +102,6 @@ def analyze_shape(sdf, z: torch.Tensor, points: np.ndarray, cfg: Config) -> dict
     sdf : callable torch SDF family; z : (q,) code; points : (n, 3) samples on g(., z) = 0.
     cfg : config (``analysis`` section; AAAP settings from ``regularizer``).
     """
-    from genanalysis.aaap.operator import aaap_operator
-    from genanalysis.aaap.surface import sdf_gradients
-    from genanalysis.analysis.distance import affine_fit_distance
-    from genanalysis.analysis.variation import variation_fields
 
     ac, rc = cfg.analysis, cfg.regularizer
     op = aaap_operator(sdf, z, points, k=ac.k, mu_r=rc.mu_r, mu_s=rc.mu_s, model=rc.model, penalty=rc.penalty,
@@ -159,8 +141,6 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     -------
     dict with ``done``, ``skipped`` (ids) and ``failed`` (id -> one-line message).
     """
-    from genanalysis.model.device import resolve_device
-    from genanalysis.model.reconstruct import read_latent
 
     ws = Workspace(ws)
     todo = shard_items(ws.coded_ids(shape_ids, "analyse"), shard)
@@ -197,15 +177,12 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
 def analysis_record(ws: Workspace, cfg: Config, shape_id: str) -> str:
     """What WS/analysis/<id>.npz is made from: the shape's code and reconstruction, the decoder
     used (tto.pt when there is one) and the analysis settings (:mod:`genanalysis.provenance`)."""
-    model = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
     return provenance.record("analysis/1", {"code": ws.latent(shape_id), "reconstruction": ws.reconstruction(shape_id),
-                                            "model": model},
+                                            "model": stage_checkpoint(ws)},
                              {"analysis": dataclasses.asdict(cfg.analysis), "resolution": cfg.reconstruct.resolution})
 
 
 def _check_connected(points: np.ndarray, k: int, allowed: int, path: Path) -> None:
-    from genanalysis.segmentation.graph import knn_graph
-
     count, _ = scipy.sparse.csgraph.connected_components(knn_graph(points, k), directed=False)
     if count > allowed:
         raise InputError(_components_message(count, allowed), path)

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation._checks import as_labels, as_weights, index_in, part_list, same_length
+from genanalysis.checks import as_labels, as_weights, index_in, part_list, same_length
 
 
 class CosegResult(NamedTuple):

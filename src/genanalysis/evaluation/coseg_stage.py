@@ -17,14 +17,15 @@ import numpy as np
 
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
+from genanalysis.evaluation.coseg import category_mean, coseg_daenet, coseg_vote
+from genanalysis.io.dataset import load
 from genanalysis.progress import tqdm
+from genanalysis.segmentation.stage import record_entry
 from genanalysis.workspace import Workspace, load_arrays
 
 
 def collect_labels(ws: Workspace) -> tuple[dict[str, tuple[list, list]], dict[str, str], str]:
     """Category -> (predicted, true) label arrays of the shapes with both; failures; the element kind."""
-    from genanalysis.segmentation.stage import record_entry
-    from genanalysis.io.dataset import load
 
     by_cat: dict[str, tuple[list, list]] = {}
     failed: dict[str, str] = {}
@@ -55,8 +56,6 @@ def collect_labels(ws: Workspace) -> tuple[dict[str, tuple[list, list]], dict[st
 
 
 def _protocol(ws: Workspace, name: str) -> dict[str, Any]:
-    from genanalysis.evaluation.coseg import category_mean, coseg_daenet, coseg_vote
-
     fn = coseg_vote if name == "coseg-vote" else coseg_daenet
     by_cat, failed, kind = collect_labels(ws)
     if not by_cat:

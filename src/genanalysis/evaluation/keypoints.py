@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from sklearn.neighbors import kneighbors_graph
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation._checks import as_labels, as_points, same_length
+from genanalysis.checks import as_labels, as_points, same_length
 
 THRESHOLDS = 0.01 * np.arange(11)
 """KeypointNet's PCK thresholds 0.00, 0.01, ..., 0.10 (in units of the normalised cloud)."""

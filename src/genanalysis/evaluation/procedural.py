@@ -23,15 +23,19 @@ import igl
 import numpy as np
 from scipy.spatial import cKDTree
 
+from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
+from genanalysis.evaluation.coseg import coseg_daenet, coseg_vote
+from genanalysis.evaluation.procedural_gt import pool_procedural, procedural_gt
+from genanalysis.matching.stage import read_correspondence
+from genanalysis.procedural.correspondence import true_correspondence
+from genanalysis.procedural.folder import read_procedural
 from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, load_arrays
 
 
 def _procedural_shape(record: dict[str, Any]):
-    from genanalysis.procedural.folder import read_procedural
-
     folder = (record.get("files") or {}).get("folder")
     if record.get("format") != "procedural" or not folder:
         raise WorkspaceError(f"shape {record['id']!r} is not procedural (format {record.get('format')!r}); "
@@ -57,7 +61,6 @@ def true_matches(source_shape, source_record: dict, target_shape, target_record:
     -------
     (n, 3) float64, NaN rows where the sample's part is absent on the target.
     """
-    from genanalysis.procedural.correspondence import true_correspondence
 
     c_s, s_s = _frame(source_record)
     c_t, s_t = _frame(target_record)
@@ -70,10 +73,6 @@ def true_matches(source_shape, source_record: dict, target_shape, target_record:
 
 def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``procedural-gt`` of every match in the workspace, plus co-seg mIoU of the exported face labels."""
-    from genanalysis.analysis.stage import read_analysis
-    from genanalysis.evaluation.coseg import coseg_daenet, coseg_vote
-    from genanalysis.evaluation.procedural_gt import pool_procedural, procedural_gt
-    from genanalysis.matching.stage import read_correspondence
 
     records = ws.records_by_id()
     shapes: dict[str, Any] = {}

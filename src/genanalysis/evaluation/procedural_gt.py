@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation._checks import as_points, as_weights
+from genanalysis.checks import as_points, as_weights
 
 
 class ProceduralResult(NamedTuple):

@@ -26,8 +26,8 @@ from typing import NamedTuple
 import numpy as np
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation._checks import as_labels, as_points
-from genanalysis.evaluation.label_transfer import softmax_knn
+from genanalysis.checks import as_labels, as_points
+from genanalysis.transfer.vote import softmax_knn
 
 
 class RegionTransferResult(NamedTuple):

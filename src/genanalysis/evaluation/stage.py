@@ -22,6 +22,7 @@ from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol, coseg_vote
 from genanalysis.evaluation.procedural import procedural_gt_protocol
 from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_protocol, region_protocol
 from genanalysis.progress import tqdm
+from genanalysis.sdf.normalize import to_frame
 from genanalysis.workspace import Workspace, atomic_write_text
 
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
@@ -58,10 +59,8 @@ def ground_truth_points(ws: Workspace, record: dict[str, Any], gt: str | Path | 
         if source.suffix.lower() in MESH_SUFFIXES and source.is_file():
             mesh_path = source
     if mesh_path is not None:
-        if record.get("center") is None or record.get("scale") is None:
-            raise WorkspaceError(f"shape {shape_id!r} has no stored center/scale", ws.shapes_json)
         v, f = _read_mesh(mesh_path)
-        v = (v - np.asarray(record["center"], dtype=np.float64)) * float(record["scale"])
+        v = to_frame(record, v)
         return sample_mesh_points(v, f, count, seed), str(mesh_path)
     path = ws.samples(shape_id)
     if not path.exists():

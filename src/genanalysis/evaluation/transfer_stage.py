@@ -30,15 +30,24 @@ from typing import Any
 
 import numpy as np
 
+from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.evaluation.keypoints import pck_keypointnet, snap_to_points, transfer_keypoints_pdc
+from genanalysis.evaluation.label_transfer import choose_sources, label_transfer_pdc
+from genanalysis.evaluation.region_transfer import region_transfer_bsrc, transfer_regions_by_points
+from genanalysis.io.keypointnet import read_annotations
 from genanalysis.progress import tqdm
+from genanalysis.sdf.normalize import to_frame
+from genanalysis.segmentation.stage import read_input_shape
+from genanalysis.transfer.carry import carry_labels, values_at_samples
+from genanalysis.transfer.stage import (carried, carry_keypoints_to, ensure_matches, is_mesh, parse_ids,
+    source_sample_labels, vote_target_labels)
 from genanalysis.workspace import Workspace
 
 
 def _inputs(ws: Workspace, want) -> tuple[dict[str, dict], dict[str, Any], dict[str, str]]:
     """Records, input shapes (normalised frame) of the analysed shapes passing ``want(shape)``, failures."""
-    from genanalysis.segmentation.stage import read_input_shape
 
     records = ws.records_by_id()
     shapes, failed = {}, {}
@@ -64,8 +73,6 @@ def _by_category(records: dict, ids) -> dict[str, list[str]]:
 
 def _pick_sources(cfg: Config, labels: dict[str, np.ndarray]) -> list[str]:
     """Given sources of this category, else a greedy part cover of at most num_sources, leaving a target."""
-    from genanalysis.evaluation.label_transfer import choose_sources
-    from genanalysis.transfer.stage import parse_ids
 
     given = [i for i in parse_ids(cfg.transfer.sources) if i in labels]
     if given:
@@ -88,15 +95,12 @@ def _category_means(cfg: Config, per_category: dict[str, dict], rows: list[dict]
 
 
 def _frame_vote(cfg: Config, src_pts: list[np.ndarray], src_labels: list[np.ndarray], query: np.ndarray) -> np.ndarray:
-    from genanalysis.transfer.carry import carry_labels
-
     return carry_labels(np.concatenate(src_pts), np.concatenate(src_labels), query, None, cfg.transfer.k,
                         cfg.transfer.tau)
 
 
 def _element_points(shape) -> np.ndarray:
     """Input points, or face centroids for meshes (the elements labels are on)."""
-    from genanalysis.transfer.stage import is_mesh
 
     if is_mesh(shape):
         return shape.points[np.asarray(shape.faces, np.int64)].mean(axis=1)
@@ -105,8 +109,6 @@ def _element_points(shape) -> np.ndarray:
 
 def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``label-transfer-pdc`` on the workspace's labelled, analysed shapes (see the module docstring)."""
-    from genanalysis.evaluation.label_transfer import label_transfer_pdc
-    from genanalysis.transfer.stage import ensure_matches, source_sample_labels, vote_target_labels
 
     def labelled(shape):
         return shape.labels is not None and np.any(np.asarray(shape.labels) >= 0)
@@ -152,8 +154,6 @@ def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[
 
 
 def _annotations(gt: Any) -> dict[str, dict]:
-    from genanalysis.io.keypointnet import read_annotations
-
     if gt is None:
         raise ConfigError("pck-keypointnet needs --gt: a KeypointNet annotation JSON (annotations/<category>.json)")
     return {str(a["model_id"]): a for a in read_annotations(Path(gt))}
@@ -172,9 +172,6 @@ def _keypoints_of(entry: dict, path: Any) -> dict[int, np.ndarray]:
 
 def pck_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``pck-keypointnet`` of keypoints carried between the workspace's annotated shapes."""
-    from genanalysis.evaluation.keypoints import pck_keypointnet, snap_to_points, transfer_keypoints_pdc
-    from genanalysis.evaluation.label_transfer import choose_sources
-    from genanalysis.transfer.stage import _normalise, carry_keypoints_to, ensure_matches, parse_ids
 
     anns = _annotations(gt)
     records, shapes, failed = _inputs(ws, lambda s: True)
@@ -210,7 +207,7 @@ def pck_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
             if (s, t) in failed_pairs:
                 continue
             try:
-                xyz = _normalise(records[s], np.stack([kps[s][k] for k in sorted(kps[s])]))
+                xyz = to_frame(records[s], np.stack([kps[s][k] for k in sorted(kps[s])]))
                 moved = carry_keypoints_to(ws, s, t, xyz)
             except GenAnalysisError as err:
                 failed[f"{s}:{t}"] = str(err)
@@ -225,7 +222,7 @@ def pck_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
         shape = shapes[t]
         pred = transfer_keypoints_pdc(carried_kps, shape.points)
         true_xyz = np.full((len(semantic), 3), np.nan)
-        true_xyz[np.searchsorted(semantic, sorted(kps[t]))] = _normalise(
+        true_xyz[np.searchsorted(semantic, sorted(kps[t]))] = to_frame(
             records[t], np.stack([kps[t][k] for k in sorted(kps[t])]))
         clouds.append(shape.points)
         gt_index.append(snap_to_points(shape.points, true_xyz))
@@ -245,10 +242,6 @@ def pck_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
 
 def region_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``region-transfer-bsrc`` over every ordered pair of analysed objects of each category."""
-    from genanalysis.evaluation.region_transfer import region_transfer_bsrc, transfer_regions_by_points
-    from genanalysis.transfer.stage import carried, ensure_matches
-    from genanalysis.transfer.carry import values_at_samples
-    from genanalysis.analysis.stage import read_analysis
 
     records, shapes, failed = _inputs(ws, lambda s: "regions" in s.extra)
     tc = cfg.transfer

@@ -35,13 +35,14 @@ from typing import Any, Iterator
 import numpy as np
 
 from genanalysis.errors import GenAnalysisError, InputError
-from genanalysis.io import bsrc, coseg, keypointnet, psb, shapenetpart
+from genanalysis.io import bsrc, coseg, keypointnet, procedural, psb, shapenetpart
 from genanalysis.io import shapenetpart_parts as parts
 from genanalysis.io._parse import read_int_column, read_table, to_int_labels
-from genanalysis.io.mesh import MESH_SUFFIXES
+from genanalysis.io.mesh import MESH_SUFFIXES, read_mesh
+from genanalysis.io.pointcloud import read_pcd_shape, read_xyz
 from genanalysis.io.shape import Shape
 
-PROCEDURAL_FORMAT = "genanalysis-procedural"
+PROCEDURAL_FORMAT = procedural.FORMAT
 POINT_SUFFIXES = {".pcd": "pcd", ".pts": "xyz", ".xyz": "xyz"}
 _SEARCH_DEPTH = 3
 
@@ -199,7 +200,7 @@ def _check_shape(shape: Shape, entry: Entry) -> None:
 # ------------------------------------------------------------------- readers
 def _load_procedural(entry: Entry) -> Shape:
     folder = entry.files.get("folder", entry.path)
-    return _procedural_module(folder).read_shape(Path(folder), entry.key)
+    return procedural.read_shape(Path(folder), entry.key)
 
 
 def _load_keypointnet(entry: Entry) -> Shape:
@@ -208,9 +209,6 @@ def _load_keypointnet(entry: Entry) -> Shape:
 
 
 def _load_generic(entry: Entry) -> Shape:
-    from genanalysis.io.mesh import read_mesh
-    from genanalysis.io.pointcloud import read_pcd_shape, read_xyz
-
     reader = {"mesh": read_mesh, "pcd": read_pcd_shape, "xyz": read_xyz}[entry.format]
     return reader(entry.path, entry.id)
 
@@ -230,15 +228,6 @@ _READERS = {
     "pcd": _load_generic,
     "xyz": _load_generic,
 }
-
-
-def _procedural_module(folder):
-    try:
-        from genanalysis.procedural import folder as folder_mod
-    except ImportError:
-        raise InputError("procedural shape folder, but genanalysis.procedural.folder is not available",
-                         folder) from None
-    return folder_mod
 
 
 # ----------------------------------------------------------------- detection
@@ -404,19 +393,18 @@ def _list_meshcnn(set_dir: Path) -> Dataset:
 
 
 def _list_procedural(folder: Path) -> Dataset:
-    folder_mod = _procedural_module(folder)
-    manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
+    manifest = procedural.read_manifest(folder)
     info = {}
     for item in manifest.get("shapes", []) if isinstance(manifest.get("shapes"), list) else []:
         if isinstance(item, dict) and "id" in item:
             info[str(item["id"])] = item
     family = manifest.get("family") or manifest.get("category")
     entries = []
-    for sid in folder_mod.list_ids(folder):
+    for sid in procedural.list_ids(folder):
         item = info.get(str(sid), {})
         cat = item.get("category") or item.get("family") or family
-        files = {"folder": str(folder), "labels": str(folder_mod.labels_path(folder, sid))}
-        entries.append(Entry(safe_id(str(sid)), str(folder_mod.mesh_path(folder, sid)), cat, item.get("split"),
+        files = {"folder": str(folder), "labels": str(procedural.labels_path(folder, sid))}
+        entries.append(Entry(safe_id(str(sid)), str(procedural.mesh_path(folder, sid)), cat, item.get("split"),
                              "procedural", files, str(sid)))
     return Dataset("procedural", str(folder), entries)
 

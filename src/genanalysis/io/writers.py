@@ -9,6 +9,7 @@ import numpy as np
 
 from genanalysis.errors import InputError
 from genanalysis.io.shape import Shape
+from genanalysis.workspace import atomic_path, atomic_save_npz
 
 #: Fixed categorical palette (RGB); label ``l >= 0`` gets ``PALETTE[l % len(PALETTE)]``.
 PALETTE: tuple[tuple[int, int, int], ...] = (
@@ -50,7 +51,6 @@ def write_ply(path: str | Path, points: np.ndarray, faces: np.ndarray | None = N
     """
     from plyfile import PlyData, PlyElement
 
-    from genanalysis.workspace import atomic_path
 
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
@@ -130,7 +130,6 @@ def write_shape_ply(path: str | Path, shape: Shape, labels: np.ndarray | None = 
 
 def write_npz(path: str | Path, **arrays: np.ndarray) -> None:
     """Save named arrays as one uncompressed ``.npz``, atomically (no half-written file on failure)."""
-    from genanalysis.workspace import atomic_save_npz
 
     clean = {}
     for name, arr in arrays.items():

@@ -26,8 +26,13 @@ import torch
 from scipy.spatial import cKDTree
 
 from genanalysis import provenance
+from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.matching.propagate import match_shapes
+from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
+from genanalysis.model.device import resolve_device
+from genanalysis.model.reconstruct import read_latent
 from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
 
@@ -107,7 +112,6 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
     level set for at least ``match.min_landed`` of the points (|g| <= ``match.max_residual``) or
     no point lands on it with weight. Points that do not land get weight 0.
     """
-    from genanalysis.matching.propagate import match_shapes
 
     rc, mc = cfg.regularizer, cfg.match
     result = match_shapes(sdf, z_source, z_target, source["points"].astype(np.float64), num_steps=mc.num_steps,
@@ -134,11 +138,10 @@ def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
     """What WS/matches/<source>__<target>.npz is made from: both analyses and codes, the decoder
     and the settings that change a match (not ``neighbours``, which picks the pairs, nor
     ``round_trip_tol``, applied when a match is read)."""
-    model = ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
     settings = {k: v for k, v in dataclasses.asdict(cfg.match).items() if k not in ("neighbours", "round_trip_tol")}
     return provenance.record("match/1", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
                                          "source code": ws.latent(source), "target code": ws.latent(target),
-                                         "model": model}, settings)
+                                         "model": stage_checkpoint(ws)}, settings)
 
 
 def _stale(ws: Workspace, cfg: Config, source: str, target: str) -> bool:
@@ -217,7 +220,6 @@ def read_correspondence(ws: Workspace, source: str, target: str, round_trip_tol:
     """
     forward = read_match(ws, source, target)
     if round_trip_tol is not None and ws.match(target, source).exists():
-        from genanalysis.analysis.stage import read_analysis
 
         path = ws.match(source, target)
         try:
@@ -247,9 +249,6 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     ``pairs`` (all pairs considered) and ``max_residual`` (largest max |g| over every pair with a
     match file, computed now or before; None when there is none).
     """
-    from genanalysis.analysis.stage import load_stage_model, read_analysis
-    from genanalysis.model.device import resolve_device
-    from genanalysis.model.reconstruct import read_latent
 
     ws = Workspace(ws)
     records = ws.records_by_id()

@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 
 import torch
 from torch import Tensor
+from torch.nn.utils import parametrize
 
 from genanalysis.config import Config
 from genanalysis.errors import WorkspaceError
@@ -88,3 +89,24 @@ def load_trained(ws: Workspace | str | Path, cfg: Config, device: torch.device |
         raise WorkspaceError(f"checkpoint does not fit the decoder ({str(err).splitlines()[0]})", path) from None
     decoder.to(device).eval().requires_grad_(False)
     return TrainedModel(decoder, state["latents"].to(device), list(state["train_ids"]), int(state["step"]))
+
+
+def stage_checkpoint(ws: Workspace) -> Path:
+    """The checkpoint Stages II-IV use: ``WS/checkpoints/tto.pt`` when it exists, else ``last.pt``."""
+    return ws.tto_checkpoint if ws.tto_checkpoint.exists() else ws.last_checkpoint
+
+
+def load_stage_model(ws: Workspace, cfg: Config, device: torch.device | str = "cpu") -> TrainedModel:
+    """The decoder of :func:`stage_checkpoint`, frozen, for Stages II-III.
+
+    Weight-norm parametrisations are folded into plain weights (same function, no
+    per-call recomputation of the normalised weights: the frozen decoder is evaluated
+    thousands of times in Stages II-III).
+    """
+    model = load_trained(ws, cfg, device, path=stage_checkpoint(ws))
+    for module in list(model.decoder.modules()):
+        if parametrize.is_parametrized(module):
+            for name in list(module.parametrizations.keys()):
+                parametrize.remove_parametrizations(module, name, leave_parametrized=True)
+    model.decoder.requires_grad_(False)
+    return model

@@ -30,6 +30,7 @@ import torch
 import torch.distributed as dist
 from torch import Tensor
 
+from genanalysis.aaap.regularizer import make_training_regularizer
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, TrainingError, WorkspaceError
 from genanalysis.model.checkpoint import FORMAT, config_hash, load_checkpoint, save_checkpoint
@@ -118,11 +119,6 @@ def _gather(obj: Any, info: DistInfo) -> list[Any]:
 
 def build_regularizer(cfg: Config, surface: Tensor) -> Regularizer:
     """The AAAP training regulariser (``genanalysis.aaap.regularizer.make_training_regularizer``)."""
-    try:
-        from genanalysis.aaap.regularizer import make_training_regularizer
-    except ImportError as err:
-        raise ConfigError(f"regularizer.enabled is true but the AAAP regulariser cannot be imported ({err}); "
-                          "set regularizer.enabled to false to train without it") from None
     return make_training_regularizer(cfg, surface)
 
 

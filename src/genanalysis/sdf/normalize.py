@@ -6,11 +6,11 @@ the bounding sphere around it gets radius ``1 / margin``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
-from genanalysis.errors import InputError
+from genanalysis.errors import InputError, WorkspaceError
 
 
 class Normalization(NamedTuple):
@@ -65,3 +65,20 @@ def normalize(points: np.ndarray, norm: Normalization) -> np.ndarray:
 def denormalize(points: np.ndarray, norm: Normalization) -> np.ndarray:
     """Normalised frame -> input units: ``points / scale + center``, (n, 3) float64."""
     return np.asarray(points, dtype=np.float64) / norm.scale + norm.center
+
+
+def record_normalization(record: Mapping[str, Any]) -> Normalization:
+    """The normalisation stored in a shapes.json record (``center``, ``scale``)."""
+    if record.get("center") is None or record.get("scale") is None:
+        raise WorkspaceError(f"shape {record.get('id')!r} has no stored center/scale")
+    return Normalization(np.asarray(record["center"], np.float64), float(record["scale"]))
+
+
+def to_frame(record: Mapping[str, Any], points: np.ndarray) -> np.ndarray:
+    """A shape's input-unit points in its normalised frame, by its shapes.json record, (n, 3) float64."""
+    return normalize(points, record_normalization(record))
+
+
+def from_frame(record: Mapping[str, Any], points: np.ndarray) -> np.ndarray:
+    """Points of a shape's normalised frame back in its input units, (n, 3) float64."""
+    return denormalize(points, record_normalization(record))

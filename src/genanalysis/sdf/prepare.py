@@ -22,7 +22,9 @@ import numpy as np
 from genanalysis import provenance
 from genanalysis.config import Config, DataConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.io import load, scan
 from genanalysis.io.shape import Shape
+from genanalysis.procedural.make import make_shapes
 from genanalysis.progress import tqdm
 from genanalysis.sdf.mesh import sample_sdf_mesh
 from genanalysis.sdf.normalize import Normalization, normalization, normalize
@@ -161,8 +163,6 @@ class _Outcome(NamedTuple):
 
 
 def _process(task: _Task) -> _Outcome:
-    from genanalysis.io import load
-
     entry, cfg = task.entry, task.cfg
     rng = shape_rng(cfg.seed, entry.id)
     try:
@@ -210,7 +210,6 @@ def resolve_data(data: str, ws: Workspace, cfg: Config, force: bool = False) -> 
         raise InputError(f"count in {data!r} must be positive")
     folder = ws.builtin_data(family)
     if force or not _same_procedural(folder, family, count, cfg.data.seed):
-        from genanalysis.procedural.make import make_shapes
 
         make_shapes(family, count, cfg.data.seed, folder, progress=False)
     return folder
@@ -311,7 +310,6 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
         ``failed`` (one line per bad shape of this shard, "file: problem"; shard 0 also
         lists the files the scan could not read).
     """
-    from genanalysis.io import scan
 
     ws = Workspace(workspace)
     if test_count is not None:

@@ -2,7 +2,7 @@
 
 from genanalysis.segmentation.affinity import BlockAffinity, Correspondence, block_affinity, segment_mean_distance
 from genanalysis.segmentation.cosegment import CoSegmentation, cosegment
-from genanalysis.segmentation.graph import knn_graph, segment_adjacency
+from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.spectral import (
     choose_num_parts,
@@ -22,7 +22,6 @@ __all__ = [
     "cosegment",
     "farthest_point_centres",
     "fps_radii",
-    "knn_graph",
     "oversegment",
     "segment_adjacency",
     "segment_mean_distance",

@@ -20,7 +20,7 @@ import scipy.sparse
 
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.affinity import Correspondence, block_affinity
-from genanalysis.segmentation.graph import knn_graph
+from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.segmentation.spectral import (
     choose_num_parts,
     eigengap_num_parts,

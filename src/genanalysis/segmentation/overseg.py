@@ -21,7 +21,7 @@ import scipy.sparse.csgraph
 from sklearn.cluster import spectral_clustering
 
 from genanalysis.errors import ConfigError, InputError
-from genanalysis.segmentation.graph import knn_graph
+from genanalysis.aaap.neighbors import knn_graph
 
 
 def _compact(labels: np.ndarray) -> np.ndarray:

@@ -20,16 +20,25 @@ from typing import Any
 import numpy as np
 
 from genanalysis import provenance
+from genanalysis.analysis.angle_distance import normal_angle_distance
+from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.io.dataset import Entry, load
+from genanalysis.io.writers import write_ply
+from genanalysis.matching.stage import match_purpose, read_correspondence
 from genanalysis.progress import tqdm
+from genanalysis.sdf.normalize import to_frame
+from genanalysis.segmentation.affinity import Correspondence
+from genanalysis.segmentation.cosegment import cosegment
+from genanalysis.segmentation.overseg import oversegment
+from genanalysis.segmentation.transfer import surface_face_labels, transfer_face_labels, transfer_point_labels
 from genanalysis.workspace import (Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, is_readable,
-                                   load_arrays, read_json)
+    load_arrays, read_json)
 
 
 def record_entry(record: dict[str, Any]):
     """The :class:`~genanalysis.io.Entry` of a shapes.json record (to re-read the input shape)."""
-    from genanalysis.io.dataset import Entry
 
     return Entry(id=str(record["id"]), path=str(record.get("source_path") or record["source"]),
                  category=record.get("category"), split=record.get("official_split"),
@@ -38,13 +47,9 @@ def record_entry(record: dict[str, Any]):
 
 def read_input_shape(record: dict[str, Any]):
     """The input shape of a record, with its points in the normalised frame ``(x - center) * scale``."""
-    from genanalysis.io.dataset import load
 
     shape = load(record_entry(record))
-    if record.get("center") is None or record.get("scale") is None:
-        raise WorkspaceError(f"shape {record['id']!r} has no stored center/scale")
-    shape.points = (np.asarray(shape.points, np.float64) - np.asarray(record["center"], np.float64)) \
-        * float(record["scale"])
+    shape.points = to_frame(record, shape.points)
     return shape
 
 
@@ -55,7 +60,6 @@ def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray, ma
     mesh is filled along its adjacency and a graph cut of weight ``smoothness`` moves the
     boundaries onto concave creases (``surface_face_labels``); ``"centroid"``, the sample
     nearest each face's centroid. Point clouds: the nearest sample."""
-    from genanalysis.segmentation.transfer import surface_face_labels, transfer_face_labels, transfer_point_labels
 
     if shape.faces is not None and len(shape.faces):
         faces = np.asarray(shape.faces, np.int64)
@@ -67,7 +71,6 @@ def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray, ma
 
 def shape_distance(analysis: dict[str, np.ndarray], tangent_cue: bool) -> np.ndarray:
     """D of the analysis, or the No-TanAnal normal-angle distance when ``tangent_cue`` is False."""
-    from genanalysis.analysis.angle_distance import normal_angle_distance
 
     if tangent_cue:
         return np.asarray(analysis["D"], np.float64)
@@ -118,11 +121,6 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     ------
     ConfigError when ``num_parts`` exceeds what the collection allows (nothing is written).
     """
-    from genanalysis.analysis.stage import read_analysis
-    from genanalysis.matching.stage import match_purpose, read_correspondence
-    from genanalysis.segmentation.affinity import Correspondence
-    from genanalysis.segmentation.cosegment import cosegment
-    from genanalysis.segmentation.overseg import oversegment
 
     ws = Workspace(ws)
     sc = cfg.segment
@@ -219,7 +217,6 @@ def _up_to_date(ws: Workspace, summary: dict, ids: list[str], settings: dict, ma
 
 def _write_input_labels(ws: Workspace, cfg: Config, record: dict[str, Any], sample_points: np.ndarray,
                         sample_labels: np.ndarray) -> None:
-    from genanalysis.io.writers import write_ply
 
     shape = read_input_shape(record)
     labels = input_labels(shape, sample_points, sample_labels, cfg.segment.input_mapping,

@@ -18,7 +18,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from genanalysis.errors import InputError
-from genanalysis.evaluation.label_transfer import knn_vote_labels, softmax_knn
+from genanalysis.transfer.vote import knn_vote_labels, softmax_knn
 
 
 class CarriedKeypoints(NamedTuple):

@@ -25,9 +25,14 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
+from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config
-from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
+from genanalysis.matching.stage import match_stage, read_correspondence
 from genanalysis.progress import tqdm
+from genanalysis.sdf.normalize import from_frame, to_frame
+from genanalysis.segmentation.stage import input_labels, read_input_shape
+from genanalysis.transfer.carry import carry_keypoints, carry_labels, carry_values, values_at_samples
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text
 
 
@@ -80,8 +85,6 @@ def read_label_file(path: Path, count: int, what: str) -> np.ndarray:
 
 
 def _analysis(ws: Workspace, shape_id: str) -> dict[str, np.ndarray]:
-    from genanalysis.analysis.stage import read_analysis
-
     ws.require(ws.analysis(shape_id), f"analysis of {shape_id}", "genanalysis analyze")
     return read_analysis(ws, shape_id)
 
@@ -102,7 +105,6 @@ def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> 
         for a, b in missing:
             failed[(a, b)] = f"{ws.match(a, b)}: no match {a} -> {b} (run `genanalysis match --pairs {a}:{b}`)"
         return failed
-    from genanalysis.matching.stage import match_stage
 
     report = match_stage(ws, cfg, pairs=missing, purpose="transfer")
     for a, b in missing:
@@ -117,7 +119,6 @@ def carried(ws: Workspace, source: str, target: str, source_analysis: dict | Non
 
     ``round_trip_tol``: ``match.round_trip_tol`` (:func:`~genanalysis.matching.stage.read_correspondence`).
     """
-    from genanalysis.matching.stage import read_correspondence
 
     if source == target:
         a = source_analysis if source_analysis is not None else _analysis(ws, source)
@@ -149,7 +150,6 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
     -------
     (labels per input face or point (E,) int64, sources used). Raises WorkspaceError when none is usable.
     """
-    from genanalysis.segmentation.stage import input_labels
 
     pts, labs, wts, used, problems = [], [], [], [], []
     for source, lab in sample_labels.items():
@@ -167,7 +167,6 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
         used.append(source)
     if not used:
         raise WorkspaceError(f"no usable match onto {target}: {problems[0] if problems else 'no source'}")
-    from genanalysis.transfer.carry import carry_labels
 
     samples = np.asarray(_analysis(ws, target)["points"], np.float64)
     tc = cfg.transfer
@@ -178,7 +177,6 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
 
 def source_sample_labels(ws: Workspace, source: str, shape, labels: np.ndarray) -> np.ndarray:
     """Labels of a source's analysis samples from labels of its input faces (meshes) or points."""
-    from genanalysis.transfer.carry import values_at_samples
 
     on, _ = element_count(shape)
     samples = np.asarray(_analysis(ws, source)["points"], np.float64)
@@ -193,8 +191,6 @@ def _targets(ws: Workspace, records: dict, sources: list[str], targets: list[str
 
 
 def _check_settings(cfg: Config) -> None:
-    from genanalysis.errors import ConfigError
-
     if cfg.transfer.k < 1 or not cfg.transfer.tau >= 0:
         raise ConfigError(f"transfer.k must be >= 1 and transfer.tau >= 0, got {cfg.transfer.k}, {cfg.transfer.tau}")
 
@@ -214,7 +210,6 @@ def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list
     dict with ``written`` (target ids), ``failed`` (id -> one-line message), ``sources``, ``out`` (folder).
     Every source label file is checked before anything is written.
     """
-    from genanalysis.segmentation.stage import read_input_shape
 
     ws = Workspace(ws)
     _check_settings(cfg)
@@ -290,17 +285,8 @@ def read_keypoint_file(path: str | Path, source_id: str, record: dict[str, Any] 
     return out
 
 
-def _normalise(record: dict[str, Any], xyz: np.ndarray) -> np.ndarray:
-    return (np.asarray(xyz, np.float64) - np.asarray(record["center"], np.float64)) * float(record["scale"])
-
-
-def _denormalise(record: dict[str, Any], xyz: np.ndarray) -> np.ndarray:
-    return np.asarray(xyz, np.float64) / float(record["scale"]) + np.asarray(record["center"], np.float64)
-
-
 def carry_keypoints_to(ws: Workspace, source: str, target: str, keypoints_norm: np.ndarray):
     """Keypoints given in the source's normalised frame, carried onto ``target`` (normalised frame)."""
-    from genanalysis.transfer.carry import carry_keypoints
 
     c = carried(ws, source, target)
     samples = _source_samples(ws, source, len(c.points))
@@ -315,13 +301,12 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
     frame, ``nearest`` the index of the nearest target input point (vertex), ``confidence``
     the match weight of the carried samples. Returns ``written``, ``failed``, ``out``.
     """
-    from genanalysis.segmentation.stage import read_input_shape
 
     ws = Workspace(ws)
     records = shape_records(ws, [source])
     kps = read_keypoint_file(keypoints_file, source, records[source])
     _analysis(ws, source)
-    xyz = _normalise(records[source], np.stack([k["xyz"] for k in kps]))
+    xyz = to_frame(records[source], np.stack([k["xyz"] for k in kps]))
     tids = _targets(ws, records, [source], targets)
     failed_pairs = ensure_matches(ws, cfg, [(source, t) for t in tids])
     report: dict[str, Any] = {"written": [], "failed": {}, "out": str(ws.transfer_dir / "keypoints")}
@@ -336,7 +321,7 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
             report["failed"][t] = str(err)
             tqdm.write(f"genanalysis: no keypoints for {t}: {err}")
             continue
-        pos = _denormalise(records[t], moved.points)
+        pos = from_frame(records[t], moved.points)
         atomic_write_json(ws.transfer_keypoints(t), {
             "source": source, "target": t, "frame": "target input",
             "keypoints": [{"name": k["name"], "semantic_id": k["semantic_id"], "xyz": p.tolist(),
@@ -396,8 +381,6 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
     colours: averaged and rounded). Written to WS/transfer/attributes/<name>/<id>.npy
     (``name``: the file's stem). Returns ``written``, ``failed``, ``out``, ``on``.
     """
-    from genanalysis.segmentation.stage import read_input_shape
-    from genanalysis.transfer.carry import carry_labels, carry_values, values_at_samples
 
     ws = Workspace(ws)
     _check_settings(cfg)

@@ -17,7 +17,8 @@ from typing import Literal, NamedTuple, Sequence
 import numpy as np
 
 from genanalysis.errors import InputError
-from genanalysis.viz.colors import NEUTRAL, Coloring, scalar_colors
+from genanalysis.viz.colors import Coloring, NEUTRAL, scalar_colors
+from genanalysis.workspace import atomic_path
 
 
 class View(NamedTuple):
@@ -335,7 +336,6 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
     """Write an (H, W, 3) uint8 image as PNG, atomically."""
     from PIL import Image
 
-    from genanalysis.workspace import atomic_path
 
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] not in (3, 4) or image.dtype != np.uint8:

@@ -14,7 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from genanalysis.workspace import Workspace, atomic_path, atomic_save_npy, atomic_save_npz, atomic_write_json, atomic_write_text
+from genanalysis.io.writers import write_ply
+from genanalysis.workspace import (Workspace, atomic_path, atomic_save_npy, atomic_save_npz, atomic_write_json,
+    atomic_write_text)
 
 PART_NAMES = ("top", "leg")
 
@@ -134,7 +136,6 @@ def make_synthetic_workspace(root: str | Path, count: int = 4, n: int = 400, see
             atomic_save_npz(ws.analysis(sid), points=pts, fields=fields, eigenvalues=np.array([0.01, 0.05, 0.2]),
                             D=dist.astype(np.float32), neighbors=nb)
         if "segmentation" in stages:
-            from genanalysis.io.writers import write_ply
 
             atomic_save_npy(ws.segmentation_labels(sid), labels.astype(np.int64))
             mesh = _mesh(boxes)  # 12 faces a box: the top, then the four legs

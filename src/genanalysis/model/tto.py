@@ -26,6 +26,10 @@ from genanalysis import provenance
 from genanalysis.aaap.regularizer import regularizer_from_seeds, unit_ball
 from genanalysis.config import Config
 from genanalysis.errors import InputError, TrainingError, WorkspaceError
+from genanalysis.model.checkpoint import load_checkpoint, load_trained
+from genanalysis.model.data import draw_batch, load_samples, select_shapes
+from genanalysis.model.device import resolve_device
+from genanalysis.model.losses import data_loss
 from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, atomic_torch_save, atomic_write_text, load_arrays
 
@@ -60,8 +64,6 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
     cfg : full config (``tto``, ``regularizer`` for r's settings, ``train`` for the data term).
     generator : CPU generator of every random draw.
     """
-    from genanalysis.model.data import draw_batch
-    from genanalysis.model.losses import data_loss
 
     tc = cfg.tto
     param = next(decoder.parameters())
@@ -120,8 +122,6 @@ def tto_record(ws: Workspace, cfg: Config, ids: list[str]) -> str:
 
 def tto_done(ws: Workspace, cfg: Config) -> bool:
     """tto.pt loads and was made from the current checkpoint, test codes and settings."""
-    from genanalysis.model.checkpoint import load_checkpoint
-    from genanalysis.model.data import select_shapes
 
     if not ws.tto_checkpoint.exists():
         return False
@@ -146,9 +146,6 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     -------
     dict with ``checkpoint`` (path or None), ``shapes``, ``c1``, ``c2``, ``losses`` (last step).
     """
-    from genanalysis.model.checkpoint import load_checkpoint, load_trained
-    from genanalysis.model.data import load_samples, select_shapes
-    from genanalysis.model.device import resolve_device
 
     ws = Workspace(ws)
     if not cfg.tto.enabled:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from genanalysis.aaap.tto import ball_radius, tto_stage
+from genanalysis.model.tto import ball_radius, tto_stage
 from genanalysis.config import preset
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.workspace import Workspace, atomic_save_npz

@@ -1,4 +1,4 @@
-"""Input checks shared by the evaluation protocols (raise ``InputError``, one line each)."""
+"""Array argument checks shared by transfer and the evaluation protocols (raise ``InputError``, one line each)."""
 
 from __future__ import annotations
 
