@@ -120,10 +120,10 @@ class Truth:
     """Procedural meshes of a workspace and the true part of a normalised-frame point."""
 
     def __init__(self, ws: Workspace):
-        from genanalysis.evaluation.procedural import _procedural_shape
+        from genanalysis.evaluation.procedural import procedural_shape
 
         self.records = {str(r["id"]): r for r in ws.read_shapes()}
-        self.shapes = {i: _procedural_shape(r) for i, r in self.records.items()}
+        self.shapes = {i: procedural_shape(r) for i, r in self.records.items()}
         first = next(iter(self.shapes.values()))
         self.part_names = list(first.part_names)
 

@@ -14,29 +14,25 @@ spectral embedding of a collection-sized (700 shapes x 60 segments) sparse affin
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse
 from scipy.spatial import cKDTree
 
+from genanalysis import testing
 from genanalysis.analysis import affine_fit_distance, normal_angle_distance
 from genanalysis.segmentation import cosegment, oversegment, spectral_embedding
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-import box_samples  # noqa: E402  (the two-box shapes the Stage IV tests use)
 
 
 def collection(S, n, seed=0):
     rng = np.random.default_rng(seed)
     shapes = []
     for s in range(S):
-        P, N, L, C = box_samples.two_box_shape(n, 0.5 + 0.3 * rng.random(), 0.8 + 0.6 * rng.random(), rng)
-        U = box_samples.part_affine_fields(P, L, 10, rng)
-        shapes.append((P, N, L, C, U, box_samples.filtered_neighbours(P, N)))
-    return shapes, box_samples.part_correspondences([sh[2] for sh in shapes], [sh[3] for sh in shapes])
+        P, N, L, C = testing.two_box_shape(n, 0.5 + 0.3 * rng.random(), 0.8 + 0.6 * rng.random(), rng)
+        U = testing.part_affine_fields(P, L, 10, rng)
+        shapes.append((P, N, L, C, U, testing.filtered_neighbours(P, N)))
+    return shapes, testing.part_correspondences([sh[2] for sh in shapes], [sh[3] for sh in shapes])
 
 
 def accuracy(res, shapes):

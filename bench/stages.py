@@ -33,7 +33,7 @@ import numpy as np
 
 from genanalysis.analysis.stage import analyze_stage, read_analysis
 from genanalysis.config import Config, preset
-from genanalysis.evaluation.procedural import _procedural_shape
+from genanalysis.evaluation.procedural import procedural_shape
 from genanalysis.evaluation.stage import evaluate_stage
 from genanalysis.matching.stage import match_stage
 from genanalysis.model.fit import fit_stage
@@ -89,7 +89,7 @@ def scores(root: Path, cfg: Config) -> dict[str, float]:
 def sample_instances(ws: Workspace, shape_id: str) -> np.ndarray:
     """GT part instance of each analysis sample (closest face of the exact mesh)."""
     rec = {r["id"]: r for r in ws.read_shapes()}[shape_id]
-    shape = _procedural_shape(rec)
+    shape = procedural_shape(rec)
     p = read_analysis(ws, shape_id)["points"].astype(np.float64) / rec["scale"] + np.asarray(rec["center"])
     _, face, _ = igl.point_mesh_squared_distance(p, shape.vertices, shape.faces)
     return np.asarray(shape.face_instances)[face]

@@ -1,20 +1,20 @@
 """Affine-fit distance: exact affine fields, two-part separation, naive float64 loop, chunking."""
 
-import box_samples
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from genanalysis import testing
 from genanalysis.analysis import affine_fit_distance, field_weights, local_affine_fits
 from genanalysis.analysis.distance import symmetric_traceless_projector
 from genanalysis.errors import ConfigError, InputError
 
 
 def box_surface(lo, hi, n, rng):
-    return box_samples.box_surface(lo, hi, n, rng)[0]
+    return testing.box_surface(lo, hi, n, rng)[0]
 
 
-two_boxes = box_samples.slab_and_plate
+two_boxes = testing.slab_and_plate
 
 
 def skew(c):

@@ -45,7 +45,7 @@ def test_all_fields_make_the_distance_basis_independent(two_box_operator):
 def test_analyze_shape_chains_the_two_steps(two_box_operator):
     P, lab, op, nb = two_box_operator
     res = analyze_shape(P, op.M, op.solver.L, nb, num_fields=20)  # clipped to q = 3
-    vf = variation_fields(op.M, op.solver.L, num_fields=3)
+    vf = variation_fields(op.M, op.solver.L, num_fields=3, generalized=True)  # the default, as in the analyze stage
     np.testing.assert_allclose(res.eigenvalues, vf.eigenvalues)
     assert res.fields.shape == (3, len(P), 3) and res.fields.dtype == np.float32
     assert res.distance.dtype == np.float32 and res.points.dtype == np.float32

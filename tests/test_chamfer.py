@@ -15,7 +15,8 @@ from genanalysis.config import preset
 from genanalysis.errors import ConfigError, InputError, WorkspaceError
 from genanalysis.evaluation.chamfer import chamfer_l2, sample_mesh_points, subsample_points
 from genanalysis.evaluation.stage import PROTOCOLS, evaluate_stage
-from genanalysis.model.reconstruct import extract_mesh, write_ply
+from genanalysis.io.writers import write_ply
+from genanalysis.model.reconstruct import extract_mesh
 
 from test_model_workspace import make_workspace
 
@@ -77,8 +78,8 @@ def _sphere_mesh(r, res=48):
 def test_evaluate_stage_on_analytic_reconstructions(tmp_path):
     shapes = [("s1", "sphere", 0.5, "train"), ("s2", "sphere", 0.7, "test")]
     ws = make_workspace(tmp_path / "ws", shapes=shapes, num_surface=10_000)
-    write_ply(ws.reconstruction("s1"), _sphere_mesh(0.5))
-    write_ply(ws.reconstruction("s2"), _sphere_mesh(0.6))  # wrong radius
+    write_ply(ws.reconstruction("s1"), *_sphere_mesh(0.5))
+    write_ply(ws.reconstruction("s2"), *_sphere_mesh(0.6))  # wrong radius
     entry = evaluate_stage(ws, preset("tiny"), "chamfer")
     assert entry["protocol"] == "chamfer-l2" and entry["points"] == 10_000 and entry["frame"] == "normalised"
     assert entry["per_shape"]["s1"] < 1e-3
@@ -103,7 +104,7 @@ def test_ground_truth_from_the_source_mesh_in_input_coordinates(tmp_path):
     rec.update(kind="mesh", source=str(path), source_path=str(path), center=center.tolist(), scale=scale)
     ws.write_shapes([rec])
     box = trimesh.creation.box(extents=(1.0, 0.5, 0.25))
-    write_ply(ws.reconstruction("m"), (box.vertices, box.faces))
+    write_ply(ws.reconstruction("m"), box.vertices, box.faces)
     entry = evaluate_stage(ws, preset("tiny"), "chamfer-l2")
     assert entry["per_shape"]["m"] < 5e-4  # sampling noise only (a wrong frame gives > 1)
     with open(ws.root / "eval" / "chamfer.csv") as f:
@@ -133,6 +134,6 @@ def test_unknown_protocol_and_empty_workspace(tmp_path, capsys):
 
 def test_cli_evaluate(tmp_path, capsys):
     ws = make_workspace(tmp_path / "ws", shapes=[("s1", "sphere", 0.5, "train")])
-    write_ply(ws.reconstruction("s1"), _sphere_mesh(0.5, 32))
+    write_ply(ws.reconstruction("s1"), *_sphere_mesh(0.5, 32))
     assert main(["evaluate", "--workspace", str(ws.root), "--preset", "tiny"]) == 0
     assert "chamfer-l2" in json.loads(ws.metrics_json.read_text())

@@ -24,6 +24,7 @@ LAYERS = (
     ("transfer",),    # labels, keypoints, attributes through Stage III
     ("evaluation",),  # protocols
     ("viz",),         # report, render
+    ("testing",),     # fixtures with a known answer, for tests and bench/
     ("pipeline",),    # run
     ("cli", "__main__"),
 )

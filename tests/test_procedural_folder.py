@@ -156,11 +156,11 @@ def test_reader_bad_inputs(folder, tmp_path):
     with pytest.raises(InputError, match="must lie in 0..3"):
         read_shape(dst, "chair_0000")
     mesh_path(dst, "chair_0001").unlink()
-    with pytest.raises(InputError, match="missing") as err:
+    with pytest.raises(InputError, match="mesh file not found") as err:
         read_shape(dst, "chair_0001")
     assert "chair_0001.ply" in str(err.value)
     mesh_path(dst, "chair_0002").write_bytes(b"ply\nnot really\n")
-    with pytest.raises(InputError, match="not a readable triangle-mesh PLY"):
+    with pytest.raises(InputError, match="cannot parse PLY file"):
         read_shape(dst, "chair_0002")
     (dst / "manifest.json").write_text("{broken")
     assert not is_procedural_folder(dst)

@@ -1,10 +1,10 @@
 """Algorithm 1: block affinity against its definition, choice of K (FPS, eigengap), co-segmentation of two-box shapes."""
 
-import box_samples
 import numpy as np
 import pytest
 import scipy.sparse
 
+from genanalysis import testing
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.errors import ConfigError, InputError
@@ -29,11 +29,11 @@ def collection():
     n, l, m = 300, 5, 30
     shapes, Ds, segs = [], [], []
     for s in range(3):
-        P, N, L, C = box_samples.two_box_shape(n, 0.6 + 0.1 * s, 1.0 + 0.3 * s, rng)
-        U = box_samples.part_affine_fields(P, L, l, rng)
-        D = affine_fit_distance(P, U, np.linspace(1, 3, l), box_samples.filtered_neighbours(P, N))
+        P, N, L, C = testing.two_box_shape(n, 0.6 + 0.1 * s, 1.0 + 0.3 * s, rng)
+        U = testing.part_affine_fields(P, L, l, rng)
+        D = affine_fit_distance(P, U, np.linspace(1, 3, l), testing.filtered_neighbours(P, N))
         shapes.append((P, L, C)); Ds.append(D); segs.append(oversegment(D, P, m))
-    corr = box_samples.part_correspondences([L for _, L, _ in shapes], [C for _, _, C in shapes])
+    corr = testing.part_correspondences([L for _, L, _ in shapes], [C for _, _, C in shapes])
     return shapes, Ds, segs, corr
 
 
@@ -188,3 +188,39 @@ def test_njw_clusters_the_chosen_embedding_columns(collection):
     np.testing.assert_array_equal(np.concatenate(three.segment_labels), want3)
     with pytest.raises(ConfigError, match="embedding_columns"):
         cosegment(Ds, segs, pts, corr, num_parts=3, embedding_columns=0)
+
+
+def test_block_affinity_against_a_hand_computed_case():
+    from genanalysis.segmentation.affinity import Correspondence
+
+    # shape 0: samples 0,1 in segment 0 and 2,3 in segment 1; shape 1: one sample per segment
+    D0 = np.array([[0, 1, 2, 4], [1, 0, 2, 2], [2, 2, 0, 1], [4, 2, 1, 0]], float)
+    D1 = np.array([[0, 3], [3, 0]], float)
+    seg0, seg1 = np.array([0, 0, 1, 1]), np.array([0, 1])
+    chain = lambda n: scipy.sparse.csr_matrix(np.eye(n, k=1) + np.eye(n, k=-1))  # noqa: E731 - a path graph
+    corr = {(0, 1): Correspondence(np.array([0, 0, 1, 0]), np.array([1.0, 0.5, 1.0, 0.0]))}
+    block = block_affinity([D0, D1], [seg0, seg1], [chain(4), chain(2)], corr, num_similar=1, cross_weight=2.0)
+    W = block.W.toarray()
+    assert block.offsets.tolist() == [0, 2, 4]
+    # within shape 0: D_O(0, 1) = mean of D over {0,1} x {2,3} = (2 + 4 + 2 + 2) / 4 = 2.5; the two
+    # segments are adjacent, so sigma = 2.5 and W = exp(-1/2); shape 1: D_O = 3, sigma = 3
+    assert W[0, 1] == pytest.approx(np.exp(-0.5)) and W[2, 3] == pytest.approx(np.exp(-0.5))
+    # across: lambda * sum over the matched sample pairs o(s_a, s_b) of their weight (one direction
+    # given, so w_j = w_i), over the larger segment size max(2, 1) = 2: samples 0, 1 land in segment 0
+    # of shape 1 with weights 1 and 0.5, sample 2 in segment 1 with 1, sample 3 in segment 0 with 0
+    expected = 2.0 * np.array([[1.0 + 0.5, 0.0], [0.0, 1.0]]) / 2
+    np.testing.assert_allclose(W[:2, 2:], expected)
+    np.testing.assert_allclose(W, W.T)
+    assert np.all(np.diag(W) == 0)
+
+
+def test_fps_radii_against_brute_force():
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(40, 4))
+    centres, radii = fps_radii(X, 6)
+    assert centres[0] == np.argmax(np.linalg.norm(X - X.mean(0), axis=1))
+    for k in range(1, 6):
+        # centre k is the row farthest from the first k centres, r_k that distance
+        d = np.min(np.linalg.norm(X[:, None] - X[centres[:k]][None], axis=2), axis=1)
+        assert centres[k] == np.argmax(d) and radii[k - 1] == pytest.approx(d.max())
+    assert np.all(np.diff(radii) <= 1e-12)  # covering radii never grow

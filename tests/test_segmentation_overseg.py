@@ -1,6 +1,6 @@
 """Normalized-cut over-segmentation: counts, connectivity, purity, errors."""
 
-import box_samples
+from genanalysis import testing
 import numpy as np
 import pytest
 import scipy.sparse.csgraph
@@ -13,7 +13,7 @@ from genanalysis.segmentation import oversegment, segment_adjacency
 
 
 def two_box_shape(n, rng):
-    P, L = box_samples.slab_and_plate(n, rng)
+    P, L = testing.slab_and_plate(n, rng)
     nb = cKDTree(P).query(P, 11)[1][:, 1:]
     U = np.zeros((4, n, 3))
     for li in range(4):

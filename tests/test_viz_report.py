@@ -133,7 +133,7 @@ def test_malformed_files_become_notes_and_ids_are_escaped(tmp_path):
     assert any("analysis/table_00.npz: lacks array(s) D" in n for n in r.notes)
     fields = _plots(r.index)[1]
     assert [b["label"] for b in fields["layout"]["updatemenus"][0]["buttons"]][-1] == "field 2 (λ = 0.2)"
-    assert any("ply/table_02.ply: not a readable PLY" in n for n in r.notes)  # then the samples' labels,
+    assert any("ply/table_02.ply: cannot parse PLY file" in n for n in r.notes)  # then the samples' labels,
     assert any("table_02.npy: 7 labels for 100 analysis samples" in n for n in r.notes)  # then the mesh
     assert any("table_01__table_02.npz: not a readable .npz" in n for n in r.notes)
     assert any("train.csv: line 2" in n for n in r.notes)

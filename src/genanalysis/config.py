@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 import typing
 from dataclasses import dataclass, field
@@ -51,15 +52,20 @@ class DataConfig:
 class ModelConfig:
     """Decoder g(x, z) (DESIGN §4.2)."""
 
-    width: int = 192
-    depth: int = 5
-    latent_size: int = 64
+    width: int = 128
+    """Hidden units per layer of the MLP."""
+    depth: int = 4
+    """Hidden layers."""
+    latent_size: int = 32
+    """q: the dimension of a shape code z."""
     skip_layer: int | None = None
     """Layer whose input re-concatenates (x, z); None: the middle layer."""
     softplus_beta: float = 100.0
+    """beta of the Softplus activations (sharpness)."""
     init_radius: float = 0.5
     """Geometric initialisation: g starts as the SDF of a sphere of this radius."""
     weight_norm: bool = True
+    """Weight normalisation of the linear layers (DeepSDF)."""
 
 
 @dataclass
@@ -69,9 +75,10 @@ class RegularizerConfig:
     enabled: bool = True
     """False gives the 'NR' (no regulariser) ablation."""
     weight: float = 1e-4
-    """lambda_d."""
-    every: int = 1
-    """Apply every N training steps."""
+    """lambda_d (with ``normalize="displacement"``; ~300x smaller than the paper's plain sum)."""
+    every: int = 2
+    """Apply every N training steps (2 keeps a regularised run within 2x the unregularised time,
+    bench/aaap.py)."""
     start_step: int = 0
     """First step at which the regulariser is applied."""
     num_latents: int = 1
@@ -85,10 +92,15 @@ class RegularizerConfig:
     num_directions: int = 4
     """Directions v in the unit ball per latent."""
     k: int = 10
+    """Neighbours of each sample in the AAAP energy (DESIGN §5.1)."""
     mu_r: float = 0.01
+    """mu_r: weight of the rotation (skew) part of each local affine map."""
     mu_s: float = 0.01
+    """mu_s: weight of the symmetric (stretch) part of each local affine map."""
     penalty: Literal["relative", "absolute"] = "relative"
+    """mu_r, mu_s relative to the neighbourhood's scale, or absolute."""
     model: Literal["aaap", "acap"] = "aaap"
+    """As-affine-as-possible, or as-conformal-as-possible (the paper's comparison)."""
     alpha: float = 1.0
     """Exponent of the robust residual |A_i (p_i - p_j) - (d_i - d_j)|^alpha."""
     max_angle: float = 60.0
@@ -101,23 +113,32 @@ class RegularizerConfig:
     """Longest Newton step (normalised units)."""
     projection_tol: float = 0.01
     """Projected seeds with |g| above this are discarded."""
-    normalize: Literal["none", "displacement"] = "none"
+    normalize: Literal["none", "displacement"] = "displacement"
     """"none": the paper's sum; "displacement": divide each direction's sum by
-    sum_ij |d_i - d_j|^alpha (scale-free; does not reward codes that change nothing)."""
+    sum_ij |d_i - d_j|^alpha (scale-free; does not reward codes that change nothing). The paper's
+    sum at weight 1e-4 collapsed interpolated codes to one blob in bench/interpolation.py (800
+    steps, chairs); the scale-free ratio at 1e-4 lowers the non-affine fraction as much as 1e-3
+    (0.156 vs 0.159, NR 0.192) at a third of the Chamfer cost (bench/regularizer.py)."""
 
 
 @dataclass
 class TrainConfig:
     """Auto-decoder training (DESIGN §4.3)."""
 
-    steps: int = 3000
-    shapes_per_batch: int = 16
-    samples_per_shape: int = 4096
+    steps: int = 2500
+    """Training steps (about 10 minutes on 16 chairs on a 2-core CPU, bench/train.py)."""
+    shapes_per_batch: int = 8
+    """Shapes whose SDF samples enter one step."""
+    samples_per_shape: int = 2048
     """SDF samples drawn per shape per step."""
-    lr_net: float = 5e-4
-    lr_latent: float = 1e-3
+    lr_net: float = 1e-3
+    """Adam learning rate of the decoder."""
+    lr_latent: float = 5e-3
+    """Adam learning rate of the codes."""
     lr_decay_every: int = 1000
+    """Both learning rates are multiplied by lr_decay_factor every this many steps."""
     lr_decay_factor: float = 0.5
+    """Step decay of the learning rates."""
     kl_weight: float = 1e-5
     """lambda_KL, weight of the latent prior term."""
     latent_prior: Literal["kl", "code"] = "kl"
@@ -125,11 +146,15 @@ class TrainConfig:
     loss: Literal["l2", "clamped_l1"] = "l2"
     """Data term: squared error, or DeepSDF's L1 of values clamped to [-clamp, clamp]."""
     clamp: float = 0.1
+    """DeepSDF's clamping distance of ``loss="clamped_l1"`` (normalised units)."""
     latent_init_std: float = 0.01
     """Codes start as N(0, latent_init_std^2)."""
-    checkpoint_every: int = 500
+    checkpoint_every: int = 250
+    """Write checkpoints/step_<k>.pt (and last.pt) every this many steps."""
     log_every: int = 10
+    """Progress-bar refresh interval (steps); logs/train.csv has every step."""
     seed: int = 0
+    """Seed of the batch, sample and regulariser draws."""
 
 
 @dataclass
@@ -137,10 +162,15 @@ class FitConfig:
     """Latent fitting with frozen weights (DESIGN §4.4)."""
 
     steps: int = 400
+    """Adam steps per code."""
     lr: float = 5e-3
-    samples_per_step: int = 8192
+    """Adam learning rate of the code."""
+    samples_per_step: int = 4096
+    """SDF samples of the shape per step."""
     kl_weight: float = 1e-5
+    """Weight of the code prior."""
     seed: int = 0
+    """Seed of the sample draws (mixed with each shape id)."""
 
 
 @dataclass
@@ -148,8 +178,11 @@ class TTOConfig:
     """Test-time optimisation (DESIGN §5.5)."""
 
     enabled: bool = True
+    """False skips TTO (the "no TTO" ablation)."""
     steps: int = 200
+    """Adam steps on the decoder weights."""
     lr: float = 1e-4
+    """Adam learning rate of the decoder weights."""
     weight: float = 0.1
     """mu: weight of the regulariser around each test code."""
     weighting: bool = True
@@ -167,6 +200,7 @@ class ReconstructConfig:
     """Marching cubes reconstruction (DESIGN §4.4)."""
 
     resolution: int = 128
+    """Grid points per axis on [-1, 1]^3 (normalised frame)."""
     chunk: int = 65_536
     """Grid points evaluated per decoder call."""
     coarse_to_fine: bool = True
@@ -181,9 +215,12 @@ class ReconstructConfig:
 class AnalysisConfig:
     """Stage II (DESIGN §6)."""
 
-    num_points: int = 2000
+    num_points: int = 500
+    """n: samples per shape on the reconstruction."""
     k: int = 10
-    num_fields: int = 20
+    """Neighbours per sample (AAAP energy, kNN graph of Stages II and IV)."""
+    num_fields: int = 16
+    """l: tangent-space fields kept (smallest eigenvalues)."""
     generalized: bool = True
     """Solve H v = lambda M^T M v instead of H v = lambda v (bench/stages.py generalized: on
     12 procedural chairs the D across/within-part ratio is 2.07 vs 1.96 and the auto-K
@@ -202,8 +239,8 @@ class MatchConfig:
 
     num_steps: int = 5
     """K intermediate shapes."""
-    neighbours: int = 10
-    """Pairs: each shape's nearest neighbours in latent space."""
+    neighbours: int = 5
+    """Pairs: each shape's nearest neighbours in latent space (plus a spanning tree)."""
     projection_tol: float = 1e-4
     """Joint projection stops when max |g| falls below this."""
     max_residual: float = 1e-2
@@ -224,8 +261,11 @@ class SegmentConfig:
     """Stage IV (DESIGN §8)."""
 
     num_oversegments: int = 60
+    """m: over-segments per shape (the paper's 60)."""
     num_similar: int = 10
+    """Most similar shapes (mean match weight) each shape is linked to in the block affinity."""
     cross_weight: float = 2.0
+    """lambda: weight of the cross-shape blocks of the affinity."""
     num_parts: int | None = None
     """None: chosen automatically."""
     tangent_cue: bool = True
@@ -237,13 +277,13 @@ class SegmentConfig:
     collection measured (README) is the one after K = 2, a split of a shape's top from its bottom; 3
     keeps that split from being taken as the part count (2: the eigengap over every K; max_parts wins
     when smaller)."""
-    clustering: str = "njw"
+    clustering: Literal["njw", "fps-gmm"] = "njw"
     """"njw": unit-length embedding rows, k-means, K by the eigengap; "fps-gmm": DESIGN §8.3 as written."""
     project_shapes: bool = True
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
     embedding_columns: int | None = None
     """"njw": spectral embedding columns the k-means sees; None: all (9)."""
-    input_mapping: str = "surface"
+    input_mapping: Literal["surface", "centroid"] = "surface"
     """Sample labels -> input mesh faces: "surface" (samples vote on the face they lie on, the rest
     filled along the mesh, stopping at creases) or "centroid" (sample nearest each face centroid)."""
     input_smoothness: float = 3.0
@@ -271,19 +311,32 @@ class TransferConfig:
 class Config:
     """Everything a workspace was made with."""
 
-    preset: str = "cpu"
+    preset: Literal["tiny", "cpu", "paper"] = "cpu"
+    """The preset this config started from (the defaults here are the cpu preset)."""
     device: str = "cpu"
+    """torch device: cpu, cuda or cuda:<index>."""
     data: DataConfig = field(default_factory=DataConfig)
+    """prepare: normalisation and SDF samples."""
     model: ModelConfig = field(default_factory=ModelConfig)
+    """Stage I: the decoder."""
     train: TrainConfig = field(default_factory=TrainConfig)
+    """Stage I: auto-decoder training."""
     regularizer: RegularizerConfig = field(default_factory=RegularizerConfig)
+    """Stage I: the AAAP regulariser (also the AAAP settings of Stage II)."""
     fit: FitConfig = field(default_factory=FitConfig)
+    """Codes of shapes not trained on."""
     tto: TTOConfig = field(default_factory=TTOConfig)
+    """Test-time optimisation."""
     reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)
+    """Marching cubes."""
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    """Stage II."""
     match: MatchConfig = field(default_factory=MatchConfig)
+    """Stage III."""
     segment: SegmentConfig = field(default_factory=SegmentConfig)
+    """Stage IV."""
     transfer: TransferConfig = field(default_factory=TransferConfig)
+    """Label, keypoint and attribute transfer."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -361,37 +414,47 @@ def _coerce(value: Any, hint: Any, source: str, where: str) -> Any:
     return value
 
 
+#: Numeric fields that may be 0 (every other number must be positive; seeds may be anything).
+_MAY_BE_ZERO = {"data.test_count", "regularizer.start_step", "train.kl_weight", "fit.kl_weight", "tto.weight",
+                "regularizer.weight", "regularizer.newton_steps", "analysis.fit_penalty", "match.num_steps",
+                "match.min_landed", "match.min_weight", "segment.cross_weight", "segment.input_smoothness",
+                "reconstruct.min_component_fraction", "data.max_ambiguous", "regularizer.mu_r", "regularizer.mu_s",
+                "match.round_trip_tol"}
+#: Fields that are fractions: at most 1.
+_FRACTIONS = {"match.min_landed", "match.min_weight", "reconstruct.min_component_fraction", "data.max_ambiguous",
+              "train.lr_decay_factor"}
+
+
 def _check_positive(cfg: Config) -> None:
-    checks = {
-        "data.num_samples": cfg.data.num_samples,
-        "model.width": cfg.model.width,
-        "model.depth": cfg.model.depth,
-        "model.latent_size": cfg.model.latent_size,
-        "train.steps": cfg.train.steps,
-        "train.shapes_per_batch": cfg.train.shapes_per_batch,
-        "train.samples_per_shape": cfg.train.samples_per_shape,
-        "reconstruct.resolution": cfg.reconstruct.resolution,
-        "analysis.num_points": cfg.analysis.num_points,
-        "segment.num_oversegments": cfg.segment.num_oversegments,
-        "segment.max_parts": cfg.segment.max_parts,
-    }
-    for key, value in checks.items():
-        if value <= 0:
-            raise ConfigError(f"{key!r} must be positive, got {value!r}")
+    """Every number of every section in range (positive unless listed in _MAY_BE_ZERO, finite,
+    fractions at most 1), then the checks one field alone does not say."""
+    for section, kind in typing.get_type_hints(Config).items():
+        if not dataclasses.is_dataclass(kind):
+            continue
+        sub = getattr(cfg, section)
+        for name in typing.get_type_hints(kind):
+            value, key = getattr(sub, name), f"{section}.{name}"
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or name == "seed":
+                continue
+            if not math.isfinite(value):
+                raise ConfigError(f"{key!r} must be a finite number, got {value!r}")
+            if value < 0 or (value == 0 and key not in _MAY_BE_ZERO):
+                raise ConfigError(f"{key!r} must be {'>= 0' if key in _MAY_BE_ZERO else 'positive'}, got {value!r}")
+            if key in _FRACTIONS and value > 1:
+                raise ConfigError(f"{key!r} is a fraction and must be at most 1, got {value!r}")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", str(cfg.device)):
         raise ConfigError(f"'device' must be cpu, cuda or cuda:<index>, got {cfg.device!r}")
+    if cfg.regularizer.max_angle > 180:
+        raise ConfigError(f"'regularizer.max_angle' is an angle in degrees, at most 180, got {cfg.regularizer.max_angle!r}")
+    if cfg.segment.min_parts > cfg.segment.max_parts:
+        raise ConfigError(f"'segment.min_parts' ({cfg.segment.min_parts}) exceeds 'segment.max_parts' "
+                          f"({cfg.segment.max_parts})")
     if cfg.match.round_trip_tol is not None and not cfg.match.round_trip_tol >= 0:
         raise ConfigError(f"'match.round_trip_tol' must be >= 0 or null, got {cfg.match.round_trip_tol!r}")
-    if cfg.match.num_steps < 0:
-        raise ConfigError(f"'match.num_steps' must be >= 0, got {cfg.match.num_steps!r}")
     if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:
         raise ConfigError(f"'segment.embedding_columns' must be >= 1 or null, got {cfg.segment.embedding_columns!r}")
     if cfg.segment.min_parts < 2:
         raise ConfigError(f"'segment.min_parts' must be >= 2, got {cfg.segment.min_parts!r}")
-    if not cfg.segment.input_smoothness >= 0:
-        raise ConfigError(f"'segment.input_smoothness' must be >= 0, got {cfg.segment.input_smoothness!r}")
-    if cfg.segment.input_mapping not in ("surface", "centroid"):
-        raise ConfigError(f"'segment.input_mapping' must be 'surface' or 'centroid', got {cfg.segment.input_mapping!r}")
     if cfg.model.depth < 2:
         raise ConfigError(f"'model.depth' must be at least 2, got {cfg.model.depth}")
 
@@ -403,7 +466,7 @@ def _tiny() -> Config:
         model=ModelConfig(width=32, depth=3, latent_size=16),
         train=TrainConfig(steps=60, shapes_per_batch=4, samples_per_shape=1024, lr_net=1e-3,
                           lr_latent=1e-2, lr_decay_every=50, checkpoint_every=20, log_every=5),
-        regularizer=RegularizerConfig(num_points=100, num_directions=2, every=5),
+        regularizer=RegularizerConfig(num_points=100, num_directions=2, every=5, normalize="none"),
         fit=FitConfig(steps=40, lr=1e-2, samples_per_step=2048),
         tto=TTOConfig(steps=5),
         reconstruct=ReconstructConfig(resolution=32, chunk=16_384),
@@ -414,25 +477,11 @@ def _tiny() -> Config:
 
 
 def _cpu() -> Config:
-    # Stage I sized for a shared 2-core CPU: ~10 min on 16 chairs (bench/train.py chairs)
-    return Config(
-        preset="cpu",
-        model=ModelConfig(width=128, depth=4, latent_size=32),
-        train=TrainConfig(steps=2500, shapes_per_batch=8, samples_per_shape=2048, lr_net=1e-3, lr_latent=5e-3,
-                          lr_decay_every=1000, checkpoint_every=250),
-        fit=FitConfig(steps=400, lr=5e-3, samples_per_step=4096),
-        # every 2nd step keeps a regularised run within 2x the unregularised time (bench/aaap.py); the paper's
-        # unnormalised sum at weight 1e-4 collapsed interpolated codes to one blob in bench/interpolation.py
-        # (800 steps, chairs), the scale-free ratio did not. On 12 chairs x 2500 steps the scale-free ratio at
-        # 1e-4 lowers the non-affine fraction as much as 1e-3 (0.156 vs 0.159, NR 0.192) at a third of the
-        # Chamfer cost (6.6e-3 vs 17.8e-3, NR 2.9e-3) and with lower correspondence error (bench/regularizer.py)
-        regularizer=RegularizerConfig(every=2, normalize="displacement", weight=1e-4),
-        # Stages II-IV sized so that `run --data builtin:chair:12 --preset cpu` stays inside 10 min on a
-        # 2-core CPU. Stage III takes the paper's K = 5 intermediate shapes: on the README run K = 2 / 5 / 10
-        # gave correspondence error 0.068 / 0.051 / 0.039 (frame-nn 0.039) at 55 / 88 / 158 s for 76 pairs
-        analysis=AnalysisConfig(num_points=500, num_fields=16),
-        match=MatchConfig(num_steps=5, neighbours=5),
-    )
+    # the dataclass defaults: Stage I sized for a shared 2-core CPU, Stages II-IV so that
+    # `run --data builtin:chair:12 --preset cpu` stays inside 10 min there. Stage III takes the
+    # paper's K = 5 intermediate shapes: on the README run K = 2 / 5 / 10 gave correspondence
+    # error 0.068 / 0.051 / 0.039 (frame-nn 0.039) at 55 / 88 / 158 s for 76 pairs
+    return Config(preset="cpu")
 
 
 def _paper() -> Config:
@@ -442,9 +491,12 @@ def _paper() -> Config:
         model=ModelConfig(width=512, depth=8, latent_size=256, skip_layer=4),
         train=TrainConfig(steps=200_000, shapes_per_batch=64, samples_per_shape=16_384,
                           lr_net=1e-4, lr_latent=1e-3, lr_decay_every=50_000, checkpoint_every=5000),
-        regularizer=RegularizerConfig(num_points=2000, num_directions=8, mu_r=1.0, mu_s=1.0),
-        fit=FitConfig(steps=800),
+        regularizer=RegularizerConfig(num_points=2000, num_directions=8, mu_r=1.0, mu_s=1.0, every=1,
+                                      normalize="none"),
+        fit=FitConfig(steps=800, samples_per_step=8192),
         reconstruct=ReconstructConfig(resolution=256),
+        analysis=AnalysisConfig(num_points=2000, num_fields=20),
+        match=MatchConfig(neighbours=10),
     )
 
 

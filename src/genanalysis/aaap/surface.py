@@ -13,6 +13,8 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 import torch
+import trimesh
+from skimage.measure import marching_cubes
 
 from genanalysis.errors import InputError
 
@@ -113,6 +115,18 @@ def _evaluate_grid(sdf: SDF, z: torch.Tensor, resolution: int, bound: float, chu
     return torch.cat(values).reshape(resolution, resolution, resolution).cpu().numpy().astype(np.float64)
 
 
+def grid_mesh(values: np.ndarray, bound: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The zero level set of SDF values on the regular grid over [-bound, bound]^3 (marching cubes).
+
+    Returns
+    -------
+    (vertices (V, 3) float64, faces (F, 3) int64), triangles facing increasing values (outwards).
+    """
+    spacing = 2.0 * bound / (values.shape[0] - 1)
+    verts, faces, _, _ = marching_cubes(values, level=0.0, spacing=(spacing,) * 3)
+    return verts.astype(np.float64) - bound, faces.astype(np.int64)
+
+
 def marching_cubes_points(sdf: SDF, z: torch.Tensor, n: int, resolution: int = 64, bound: float = 1.0,
                           oversample: int = 10, newton_steps: int = 2, seed: int = 0,
                           chunk: int = 65_536) -> torch.Tensor:
@@ -130,15 +144,11 @@ def marching_cubes_points(sdf: SDF, z: torch.Tensor, n: int, resolution: int = 6
     -------
     (n, 3) tensor, dtype/device of ``z``.
     """
-    from skimage.measure import marching_cubes
-    import trimesh
-
     values = _evaluate_grid(sdf, z, resolution, bound, chunk)
     if not (values.min() < 0.0 < values.max()):
         raise InputError("the zero level set does not cross the sampling grid", "sdf")
     spacing = 2.0 * bound / (resolution - 1)
-    verts, faces, _, _ = marching_cubes(values, level=0.0, spacing=(spacing,) * 3)
-    verts = verts - bound
+    verts, faces = grid_mesh(values, bound)
     mesh = trimesh.Trimesh(verts, faces, process=False)
     dense, _ = trimesh.sample.sample_surface(mesh, max(n * oversample, n), seed=seed)
     idx = farthest_point_sampling(dense, n)

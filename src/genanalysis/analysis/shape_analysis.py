@@ -1,7 +1,8 @@
 """Stage II for one shape in one call: fields of H = MᵀLM, then the distance D (DESIGN §6).
 
-This is what the ``analyze`` stage stores per shape (WS/analysis/<id>.npz): the
-samples, the eigen-fields, their eigenvalues and D.
+The ``analyze`` stage runs it on the AAAP operator of each generated shape
+(``genanalysis.analysis.stage.analysis_arrays``) and stores the samples, the
+eigen-fields, their eigenvalues and D in WS/analysis/<id>.npz.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ def analyze_shape(
     L: scipy.sparse.spmatrix,
     neighbors: np.ndarray,
     num_fields: int = 20,
-    generalized: bool = False,
+    generalized: bool = True,
     fit_penalty: float = 1e-3,
     progress: bool = False,
 ) -> ShapeAnalysis:

@@ -31,8 +31,7 @@ from genanalysis import provenance
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.aaap.operator import aaap_operator
 from genanalysis.aaap.surface import farthest_point_sampling, marching_cubes_points, newton_project, sdf_gradients
-from genanalysis.analysis.distance import affine_fit_distance
-from genanalysis.analysis.variation import variation_fields
+from genanalysis.analysis.shape_analysis import analyze_shape
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
 from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
@@ -94,29 +93,28 @@ def surface_samples(sdf, z: torch.Tensor, mesh: trimesh.Trimesh | None, n: int, 
     return p.detach().cpu().double().numpy()
 
 
-def analyze_shape(sdf, z: torch.Tensor, points: np.ndarray, cfg: Config) -> dict[str, np.ndarray]:
-    """Stage II of one shape at given samples (the arrays saved in WS/analysis/<id>.npz).
+def analysis_arrays(sdf, z: torch.Tensor, points: np.ndarray, cfg: Config) -> dict[str, np.ndarray]:
+    """Stage II of one shape of the generator at given samples: the AAAP operator of g(., z),
+    then :func:`~genanalysis.analysis.shape_analysis.analyze_shape`; the arrays saved in
+    WS/analysis/<id>.npz.
 
     Parameters
     ----------
     sdf : callable torch SDF family; z : (q,) code; points : (n, 3) samples on g(., z) = 0.
     cfg : config (``analysis`` section; AAAP settings from ``regularizer``).
     """
-
     ac, rc = cfg.analysis, cfg.regularizer
     op = aaap_operator(sdf, z, points, k=ac.k, mu_r=rc.mu_r, mu_s=rc.mu_s, model=rc.model, penalty=rc.penalty,
                        max_angle=rc.max_angle)
-    num_fields = min(ac.num_fields, op.M.shape[2])
-    var = variation_fields(op.M, op.solver.L, num_fields, generalized=ac.generalized)
     nb = op.solver.neighborhoods
     neighbors = np.where(nb.mask[:, 1:], nb.index[:, 1:], -1).astype(np.int64)
-    D = affine_fit_distance(points, var.fields, var.eigenvalues, neighbors, sym_penalty=ac.fit_penalty)
+    result = analyze_shape(points, op.M, op.solver.L, neighbors, num_fields=ac.num_fields,
+                           generalized=ac.generalized, fit_penalty=ac.fit_penalty)
     normals = op.normals / np.linalg.norm(op.normals, axis=1, keepdims=True)
     g = sdf_gradients(sdf, torch.as_tensor(points, dtype=z.dtype, device=z.device), z, with_grad_z=False).values
-    return {"points": points.astype(np.float32), "normals": normals.astype(np.float32),
-            "fields": var.fields.astype(np.float32), "eigenvalues": var.eigenvalues.astype(np.float64),
-            "D": D.astype(np.float32), "neighbors": neighbors,
-            "max_residual": np.float64(g.abs().max().item())}
+    return {"points": result.points, "normals": normals.astype(np.float32), "fields": result.fields,
+            "eigenvalues": result.eigenvalues.astype(np.float64), "D": result.distance.astype(np.float32),
+            "neighbors": neighbors, "max_residual": np.float64(g.abs().max().item())}
 
 
 def read_analysis(ws: Workspace, shape_id: str) -> dict[str, np.ndarray]:
@@ -163,7 +161,7 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
                                      resolution=cfg.reconstruct.resolution)
             if mesh is None:
                 _check_connected(points, ac.k, ac.max_components, ws.analysis(shape_id))
-            arrays = analyze_shape(model.decoder, z, points, cfg)
+            arrays = analysis_arrays(model.decoder, z, points, cfg)
         except GenAnalysisError as err:
             message = f"{ws.analysis(shape_id)}: {err.problem}" if err.path is None else str(err)
             report["failed"][shape_id] = message

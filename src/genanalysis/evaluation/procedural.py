@@ -35,7 +35,8 @@ from genanalysis.progress import tqdm
 from genanalysis.workspace import Workspace, load_arrays
 
 
-def _procedural_shape(record: dict[str, Any]):
+def procedural_shape(record: dict[str, Any]):
+    """The procedural ground truth (``ProceduralShape``) of a shapes.json record of a procedural shape."""
     folder = (record.get("files") or {}).get("folder")
     if record.get("format") != "procedural" or not folder:
         raise WorkspaceError(f"shape {record['id']!r} is not procedural (format {record.get('format')!r}); "
@@ -80,7 +81,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
 
     def shape(i: str):
         if i not in shapes:
-            shapes[i] = _procedural_shape(records[i])
+            shapes[i] = procedural_shape(records[i])
         return shapes[i]
 
     for i in records:  # fail early, naming the first non-procedural shape

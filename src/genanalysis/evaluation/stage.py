@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import trimesh
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
@@ -21,22 +20,10 @@ from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_p
 from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol, coseg_vote_protocol
 from genanalysis.evaluation.procedural import procedural_gt_protocol
 from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_protocol, region_protocol
+from genanalysis.io.mesh import MESH_SUFFIXES, read_triangles
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import to_frame
 from genanalysis.workspace import Workspace, atomic_write_text
-
-MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".gltf")
-
-
-def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except (OSError, ValueError, KeyError, IndexError) as err:
-        raise InputError(f"cannot read mesh ({err})", path) from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise InputError("holds no triangles", path)
-    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
-
 
 def ground_truth_points(ws: Workspace, record: dict[str, Any], gt: str | Path | None = None,
                         count: int = NUM_POINTS, seed: int = 0) -> tuple[np.ndarray, str]:
@@ -59,7 +46,7 @@ def ground_truth_points(ws: Workspace, record: dict[str, Any], gt: str | Path | 
         if source.suffix.lower() in MESH_SUFFIXES and source.is_file():
             mesh_path = source
     if mesh_path is not None:
-        v, f = _read_mesh(mesh_path)
+        v, f = read_triangles(mesh_path)
         v = to_frame(record, v)
         return sample_mesh_points(v, f, count, seed), str(mesh_path)
     path = ws.samples(shape_id)
@@ -86,7 +73,7 @@ def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -
     rows, per_shape, failed = [], {}, {}
     for shape_id in tqdm(ids, desc="chamfer"):
         try:
-            v, f = _read_mesh(ws.reconstruction(shape_id))
+            v, f = read_triangles(ws.reconstruction(shape_id))
             pred = sample_mesh_points(v, f, NUM_POINTS, seed=0)
             true, origin = ground_truth_points(ws, records[shape_id], gt, NUM_POINTS, seed=1)
         except GenAnalysisError as err:

@@ -55,6 +55,15 @@ def read_mesh(path: str | Path, shape_id: str | None = None) -> Shape:
     return _read_trimesh(path, shape_id or path.stem)
 
 
+def read_triangles(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) float64 and faces (m, 3) int64 of a triangle-mesh file (:func:`read_mesh`);
+    InputError naming the file when it holds no faces."""
+    shape = read_mesh(path)
+    if shape.faces is None or len(shape.faces) == 0:
+        raise InputError("holds no triangles", path)
+    return np.asarray(shape.points, np.float64), np.asarray(shape.faces, np.int64)
+
+
 def _read_off_simple(text: str) -> tuple[np.ndarray, np.ndarray] | None:
     """Vectorised parse of a plain triangle OFF (no comments, colours or polygons), else None (trimesh reads it)."""
     if "#" in text:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from genanalysis.errors import InputError
+from genanalysis.io.mesh import read_triangles
 from genanalysis.io.shape import Shape
 
 FORMAT = "genanalysis-procedural"
@@ -111,26 +112,6 @@ def _read_ints(path: Path, count: int, upper: int, what: str) -> np.ndarray:
     return values
 
 
-def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    from plyfile import PlyData, PlyParseError
-
-    try:
-        data = PlyData.read(str(path))
-        vert = data["vertex"]
-        vertices = np.column_stack([vert["x"], vert["y"], vert["z"]]).astype(np.float64)
-        faces = np.stack(list(data["face"]["vertex_indices"])).astype(np.int64) if data["face"].count else \
-            np.zeros((0, 3), np.int64)
-    except FileNotFoundError:
-        raise InputError("missing", path) from None
-    except (PlyParseError, KeyError, ValueError, IndexError, OSError) as err:
-        raise InputError(f"not a readable triangle-mesh PLY ({err})", path) from None
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise InputError("faces must be triangles", path)
-    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
-        raise InputError("face vertex index out of range", path)
-    return vertices, faces
-
-
 def _check_instance(rec: Any, path: Path) -> dict[str, Any]:
     """An instance record of the manifest, checked (its geometry is read by genanalysis.procedural)."""
     try:
@@ -166,7 +147,7 @@ def read_shape(folder: str | Path, shape_id: str) -> Shape:
     if any(not 0 <= inst["label"] < len(part_names) for inst in instances):
         raise InputError(f"shape {shape_id!r}: instance label outside 0..{len(part_names) - 1}", manifest_path(folder))
     path = mesh_path(folder, shape_id)
-    vertices, faces = _read_mesh(path)
+    vertices, faces = read_triangles(path)
     labels = _read_ints(labels_path(folder, shape_id), len(faces), len(part_names), "part labels")
     inst = _read_ints(instances_path(folder, shape_id), len(faces), len(instances), "instance indices")
     kp_file = keypoints_path(folder, shape_id)

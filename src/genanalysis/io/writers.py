@@ -11,12 +11,13 @@ from genanalysis.errors import InputError
 from genanalysis.io.shape import Shape
 from genanalysis.workspace import atomic_path, atomic_save_npz
 
-#: Fixed categorical palette (RGB); label ``l >= 0`` gets ``PALETTE[l % len(PALETTE)]``.
+#: The part palette of every PLY and picture (matplotlib's tab10, then tab20's light tones);
+#: label ``l >= 0`` gets ``PALETTE[l % len(PALETTE)]`` (``genanalysis.viz.colors`` uses it too).
 PALETTE: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207), (127, 127, 127),
+    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
     (174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150), (197, 176, 213),
-    (196, 156, 148), (247, 182, 210), (219, 219, 141), (158, 218, 229), (57, 59, 121),
+    (196, 156, 148), (247, 182, 210), (199, 199, 199), (219, 219, 141), (158, 218, 229),
 )
 #: Colour of negative labels (unlabelled).
 UNLABELLED = (40, 40, 40)

@@ -9,15 +9,16 @@ import numpy as np
 import torch
 import trimesh
 from scipy.interpolate import RegularGridInterpolator
-from skimage.measure import marching_cubes
 from torch import Tensor
 
+from genanalysis.aaap.surface import grid_mesh
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.model.checkpoint import load_trained
+from genanalysis.io.writers import write_ply
 from genanalysis.model.device import resolve_device
 from genanalysis.progress import tqdm
-from genanalysis.workspace import Workspace, atomic_path, atomic_write_json, load_arrays, shard_items
+from genanalysis.workspace import Workspace, atomic_write_json, load_arrays, shard_items
 
 SdfFn = Callable[[Tensor, Tensor], Tensor]
 
@@ -110,11 +111,8 @@ def extract_mesh(sdf_fn: SdfFn, z: Tensor, resolution: int = 128, chunk: int = 6
     if not (lo < 0.0 < hi):
         raise EmptyLevelSetError(f"empty level set: the SDF does not change sign on the {resolution}^3 grid "
                                  f"(min {lo:.3g}, max {hi:.3g})")
-    step = 2.0 * bound / (resolution - 1)
-    verts, faces, _, _ = marching_cubes(grid, level=0.0, spacing=(step, step, step))
-    verts = verts.astype(np.float64) - bound
-    # with the default gradient_direction="descent", triangles face increasing values (outwards)
-    mesh = trimesh.Trimesh(verts, faces.astype(np.int64), process=True)
+    verts, faces = grid_mesh(grid, bound)
+    mesh = trimesh.Trimesh(verts, faces, process=True)
     if (largest_component or min_component_fraction > 0) and len(mesh.faces):
         parts = mesh.split(only_watertight=False)
         if len(parts) > 1:
@@ -126,13 +124,6 @@ def extract_mesh(sdf_fn: SdfFn, z: Tensor, resolution: int = 128, chunk: int = 6
                 parts = [parts[0]] + [p for p in parts[1:] if len(p.faces) >= min_component_fraction * total]
             mesh = trimesh.util.concatenate(parts)
     return Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64))
-
-
-def write_ply(path: str | Path, mesh: Mesh | tuple[np.ndarray, np.ndarray]) -> None:
-    """Write a mesh (or a (vertices, faces) pair) as binary PLY, atomically."""
-    vertices, faces = mesh
-    with atomic_path(path) as tmp:
-        trimesh.Trimesh(vertices, faces, process=False).export(tmp, file_type="ply")
 
 
 def read_latent(ws: Workspace, shape_id: str) -> np.ndarray:
@@ -183,7 +174,7 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
             "id": shape_id, "center": rec.get("center"), "scale": rec.get("scale"), "frame": "normalised",
             "resolution": rc.resolution, "checkpoint_step": model.step,
             "vertices": len(mesh.vertices), "faces": len(mesh.faces)})
-        write_ply(ws.reconstruction(shape_id), mesh)
+        write_ply(ws.reconstruction(shape_id), *mesh)
         report["done"].append(shape_id)
     return report
 
@@ -212,7 +203,7 @@ def interpolate_stage(ws: Workspace | str | Path, cfg: Config, source: str, targ
         mesh = extract_mesh(model.decoder, z, rc.resolution, rc.chunk, rc.coarse_to_fine, rc.largest_component,
                                 min_component_fraction=rc.min_component_fraction)
         path = folder / f"t_{k:03d}.ply"
-        write_ply(path, mesh)
+        write_ply(path, *mesh)
         paths.append(str(path))
     atomic_write_json(folder / "interpolation.json", {"source": source, "target": target,
                                                       "t": np.linspace(0.0, 1.0, steps).tolist(),

@@ -16,9 +16,10 @@ from genanalysis.io.procedural import (FORMAT, MANIFEST, VERSION, instances_path
                                        keypoints_path, labels_path, list_ids, manifest_path, mesh_path,
                                        read_manifest, read_shape)
 from genanalysis.io.shape import Shape
+from genanalysis.io.writers import write_ply
 from genanalysis.procedural.families import FAMILIES
 from genanalysis.procedural.generate import PartInstance, ProceduralShape
-from genanalysis.workspace import atomic_path, atomic_write_json, atomic_write_text
+from genanalysis.workspace import atomic_write_json, atomic_write_text
 
 __all__ = ["FORMAT", "MANIFEST", "VERSION", "from_shape", "instances_path", "is_procedural_folder", "keypoints_path",
            "labels_path", "list_ids", "manifest", "manifest_path", "mesh_path", "read_manifest", "read_procedural",
@@ -36,19 +37,6 @@ def shape_record(shape: ProceduralShape) -> dict[str, Any]:
     """Manifest record of one shape."""
     return {"id": shape.id, "index": shape.index, "params": shape.params,
             "instances": [instance_record(inst) for inst in shape.instances]}
-
-
-def write_ply(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """Binary PLY with float64 vertices and int32 triangle indices, written atomically."""
-    from plyfile import PlyData, PlyElement
-
-    vert = np.empty(len(vertices), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8")])
-    vert["x"], vert["y"], vert["z"] = vertices[:, 0], vertices[:, 1], vertices[:, 2]
-    face = np.empty(len(faces), dtype=[("vertex_indices", "<i4", (3,))])
-    face["vertex_indices"] = faces.astype(np.int32)
-    data = PlyData([PlyElement.describe(vert, "vertex"), PlyElement.describe(face, "face")], text=False)
-    with atomic_path(path) as tmp:
-        data.write(str(tmp))
 
 
 def write_shape_files(folder: str | Path, shape: ProceduralShape) -> None:

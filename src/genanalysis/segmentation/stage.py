@@ -123,7 +123,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     """
 
     ws = Workspace(ws)
-    sc = cfg.segment
+    sc = cfg.validate().segment  # a config changed in code is checked like one read from a file
     num_parts = sc.num_parts if num_parts is None else num_parts
     records = ws.records_by_id()
     ids = [i for i in records if ws.analysis(i).exists()]
@@ -146,8 +146,6 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     analyses = [read_analysis(ws, i) for i in ids]
     counts = [len(a["points"]) for a in analyses]
     m = sc.num_oversegments
-    if m < 1:
-        raise ConfigError(f"segment.num_oversegments = {m} must be >= 1")
     total = sum(min(m, c) for c in counts)
     if num_parts is not None:
         if num_parts < 1:

@@ -11,16 +11,11 @@ from typing import NamedTuple
 import numpy as np
 
 from genanalysis.errors import InputError
+from genanalysis.io.writers import PALETTE as PLY_PALETTE
 
-#: Fixed part palette (matplotlib tab10 then tab20's light tones): label k has
-#: colour ``PALETTE[k % len(PALETTE)]`` in every picture of every report.
-PALETTE = np.array([
-    [0.122, 0.467, 0.706], [1.000, 0.498, 0.055], [0.173, 0.627, 0.173], [0.839, 0.153, 0.157],
-    [0.580, 0.404, 0.741], [0.549, 0.337, 0.294], [0.890, 0.467, 0.761], [0.498, 0.498, 0.498],
-    [0.737, 0.741, 0.133], [0.090, 0.745, 0.812], [0.682, 0.780, 0.910], [1.000, 0.733, 0.471],
-    [0.596, 0.875, 0.541], [1.000, 0.596, 0.588], [0.773, 0.690, 0.835], [0.769, 0.612, 0.580],
-    [0.969, 0.714, 0.824], [0.780, 0.780, 0.780], [0.859, 0.859, 0.553], [0.620, 0.855, 0.898],
-])
+#: Fixed part palette, in [0, 1]: label k has colour ``PALETTE[k % len(PALETTE)]`` in every
+#: picture, report and PLY (the palette of ``genanalysis.io.writers``).
+PALETTE = np.asarray(PLY_PALETTE, dtype=np.float64) / 255.0
 
 #: Colour of items without a value (unlabelled, unmatched): light grey.
 MISSING = np.array([0.85, 0.85, 0.85])

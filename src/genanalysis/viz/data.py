@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import json
 import re
-import struct
 import zipfile
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from genanalysis.errors import WorkspaceError
+from genanalysis.errors import InputError, WorkspaceError
+from genanalysis.io.mesh import read_mesh as read_mesh_file
+from genanalysis.io.mesh import read_triangles
 from genanalysis.workspace import Workspace, read_json
 
 #: What to run to produce each stage output (for "missing" messages).
@@ -120,21 +121,13 @@ def read_surface_samples(ws: Workspace, shape_id: str) -> tuple[np.ndarray, np.n
 
 
 def read_mesh(path: Path, what: str = "reconstruction") -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (v, 3) float64 and faces (f, 3) int64 of a PLY mesh."""
-    import trimesh
-
+    """Vertices (v, 3) float64 and faces (f, 3) int64 of a stage's mesh (``io.mesh.read_triangles``),
+    or a WorkspaceError naming the file and the stage that makes it."""
     require(path, what)
     try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except (ValueError, KeyError, IndexError, TypeError, AttributeError, NotImplementedError,
-            OSError, struct.error) as err:  # what trimesh raises on a malformed file
-        raise WorkspaceError(f"not a readable mesh ({type(err).__name__}: {err})", path) from None
-    v = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
-    f = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64)
-    if len(f) == 0:
-        raise WorkspaceError("mesh has no faces", path)
-    return v, f
-
+        return read_triangles(path)
+    except InputError as err:
+        raise WorkspaceError(err.problem, path) from None
 
 def read_labelled_input(ws: Workspace, shape_id: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     """The input shape in the normalised frame with its part labels, from Stage IV's
@@ -145,20 +138,13 @@ def read_labelled_input(ws: Workspace, shape_id: str) -> tuple[np.ndarray, np.nd
     (vertices or points (v, 3) float64, faces (f, 3) int64 or None for a point cloud,
     labels (f,) per face or (v,) per point, int64)
     """
-    from plyfile import PlyData, PlyParseError
-
     path = require(ws.segmentation_ply(shape_id), "labels")
     try:
-        ply = PlyData.read(str(path))
-        vertex = ply["vertex"]
-        pts = np.column_stack([np.asarray(vertex[c], np.float64) for c in "xyz"])
-        faces = None
-        if "face" in ply and ply["face"].count:
-            faces = np.stack([np.asarray(f, np.int64) for f in ply["face"]["vertex_indices"]])
-    except (PlyParseError, OSError, ValueError, KeyError, IndexError, TypeError, struct.error, EOFError) as err:
-        raise WorkspaceError(f"not a readable PLY ({type(err).__name__}: {err})", path) from None
-    if faces is not None and (faces.ndim != 2 or faces.shape[1] != 3 or faces.min() < 0 or faces.max() >= len(pts)):
-        raise WorkspaceError("faces must be triangles indexing the vertices", path)
+        shape = read_mesh_file(path)
+    except InputError as err:
+        raise WorkspaceError(err.problem, path) from None
+    pts = np.asarray(shape.points, np.float64)
+    faces = None if shape.faces is None or len(shape.faces) == 0 else np.asarray(shape.faces, np.int64)
     lpath = require(ws.segmentation_input_labels(shape_id), "labels")
     try:
         labels = np.load(lpath, allow_pickle=False)

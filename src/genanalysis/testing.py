@@ -1,7 +1,36 @@
-"""Synthetic surface samples of boxes, shared by the Stage II and Stage IV tests and bench/segmentation.py."""
+"""Fixtures with a known answer, shared by the test suite and bench/ (public, so neither
+imports the other's private names).
+
+- Boxes: ``box_surface``, ``slab_and_plate`` and ``two_box_shape`` sample box surfaces with
+  normals and a true part per sample; ``part_affine_fields`` gives per-part affine motions
+  (the tangent space a perfect Stage II would find), ``filtered_neighbours`` the AAAP
+  neighbourhoods and ``part_correspondences`` the true matches between such shapes.
+- Procedural shapes with exact labels, keypoints and correspondence: ``procedural_folder``
+  (a ``make-shapes`` folder) and ``procedural_shape`` (a shapes.json record's ground truth).
+- ``make_synthetic_workspace``: every stage output the report and the viz tests read.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from genanalysis.evaluation.procedural import procedural_shape
+from genanalysis.procedural.make import make_shapes
+from genanalysis.viz.synthetic import make_synthetic_workspace
+
+__all__ = ["box_surface", "filtered_neighbours", "make_synthetic_workspace", "part_affine_fields",
+           "part_correspondences", "procedural_folder", "procedural_shape", "skew", "slab_and_plate",
+           "two_box_shape"]
+
+
+def procedural_folder(family: str, count: int, out: str | Path, seed: int = 0) -> Path:
+    """A ``make-shapes`` folder of ``count`` shapes of ``family`` (written quietly), its path."""
+    make_shapes(family, count, seed, out, progress=False)
+    return Path(out)
 
 
 def box_surface(lo, hi, n, rng):
