@@ -12,7 +12,7 @@ ROOT = Path(genanalysis.__file__).parent
 
 #: Bottom to top. Modules of one layer may import each other; a layer never imports one above it.
 LAYERS = (
-    ("__init__", "errors", "checks", "progress", "config", "workspace", "provenance"),  # what every stage uses
+    ("__init__", "errors", "checks", "progress", "config", "workspace", "provenance", "stage_report"),  # what every stage uses
     ("io",),          # readers and writers of shapes
     ("procedural",),  # built-in shape families (written and read through io)
     ("sdf",),         # normalisation and SDF samples (prepare)

@@ -77,6 +77,7 @@ def test_run_end_to_end_then_resume(tmp_path, capsys):
     os.chdir(elsewhere)
     try:
         again = run_pipeline("builtin:chair:4", moved, _cfg(), log=lines.append)
+        assert main(["evaluate", "--workspace", str(moved), "--protocol", "procedural-gt"]) == 0
     finally:
         os.chdir(cwd)
     assert all(r.skipped for r in again), [r.name for r in again if not r.skipped]

@@ -49,7 +49,7 @@ def test_prepare_writes_samples_records_and_config(meshes, tmp_path):
     folder, shapes = meshes
     ws = tmp_path / "ws"
     report = prepare_stage(str(folder), ws, _cfg(), test_count=1, progress=False)
-    assert report["failed"] == [] and report["sampled"] == 4 and report["shapes"] == 4
+    assert report.failed == {} and len(report.done) == 4 and report["shapes"] == 4
     records = json.loads((ws / "shapes.json").read_text())
     assert [r["id"] for r in records] == sorted(shapes)
     assert [r["split"] for r in records] == ["train", "train", "train", "test"]
@@ -83,10 +83,10 @@ def test_prepare_resumes_and_force_redoes(meshes, tmp_path):
     prepare_stage(str(folder), ws, _cfg(), progress=False)
     stamps = {p.name: p.stat().st_mtime_ns for p in (ws / "samples").iterdir()}
     again = prepare_stage(str(folder), ws, _cfg(), progress=False)
-    assert again["sampled"] == 0 and again["skipped"] == 4
+    assert len(again.done) == 0 and len(again.skipped) == 4
     assert stamps == {p.name: p.stat().st_mtime_ns for p in (ws / "samples").iterdir()}
     forced = prepare_stage(str(folder), ws, _cfg(), force=True, progress=False)
-    assert forced["sampled"] == 4
+    assert len(forced.done) == 4
     assert all(p.stat().st_mtime_ns != stamps[p.name] for p in (ws / "samples").iterdir())
     # samples are a function of (seed, id): resampling gives the same arrays
     with np.load(ws / "samples" / "a_box.npz") as z:
@@ -102,7 +102,7 @@ def test_prepare_refuses_other_data_settings_without_force(meshes, tmp_path):
     prepare_stage(str(folder), ws, _cfg(), progress=False)
     with pytest.raises(WorkspaceError, match="num_samples"):
         prepare_stage(str(folder), ws, _cfg(num_samples=3000), progress=False)
-    assert prepare_stage(str(folder), ws, _cfg(num_samples=3000), force=True, progress=False)["sampled"] == 4
+    assert len(prepare_stage(str(folder), ws, _cfg(num_samples=3000), force=True, progress=False).done) == 4
 
 
 def test_shards_together_give_all(meshes, tmp_path):
@@ -110,10 +110,10 @@ def test_shards_together_give_all(meshes, tmp_path):
     ws = tmp_path / "ws"
     r0 = prepare_stage(str(folder), ws, _cfg(), shard=(0, 2), progress=False)
     listing0 = (ws / "shapes.json").read_text()
-    assert r0["sampled"] == 2 and r0["checked"] == 2
+    assert len(r0.done) == 2 and len(r0["checked"]) == 2
     assert sorted(p.stem for p in (ws / "samples").iterdir()) == ["a_box", "c_cylinder"]
     r1 = prepare_stage(str(folder), ws, _cfg(), shard=(1, 2), progress=False)
-    assert r1["sampled"] == 2
+    assert len(r1.done) == 2
     assert (ws / "shapes.json").read_text() == listing0
     assert sorted(p.stem for p in (ws / "samples").iterdir()) == sorted(shapes)
     # identical to an unsharded run
@@ -136,13 +136,13 @@ def test_bad_shapes_are_skipped_and_reported(meshes, tmp_path, capsys):
     sheet.export(folder / "g_open.off")
     ws = tmp_path / "ws"
     report = prepare_stage(str(folder), ws, _cfg(), progress=False)
-    assert report["sampled"] == 4 and len(report["failed"]) == 3
+    assert len(report.done) == 4 and len(report["failed"]) == 3
     err = capsys.readouterr().err
     for name in ("e_garbage.off", "f_nan.off", "g_open.off"):
-        line = next(f for f in report["failed"] if name in f)
+        line = next(f for f in report.failed.values() if name in f)
         assert "\n" not in line and f"{name}: " in line
         assert name in err
-    assert "not watertight after repair" in next(f for f in report["failed"] if "g_open" in f)
+    assert "not watertight after repair" in next(f for f in report.failed.values() if "g_open" in f)
     ids = [r["id"] for r in json.loads((ws / "shapes.json").read_text())]
     assert ids == ["a_box", "b_sphere", "c_cylinder", "d_capsule"]
     assert sorted(p.stem for p in (ws / "samples").iterdir()) == ids
@@ -157,10 +157,10 @@ def test_repair_off_refuses_open_mesh(meshes, tmp_path, capsys):
     cfg = _cfg()
     cfg.data.repair = False
     report = prepare_stage(str(folder), tmp_path / "off", cfg, progress=False)
-    assert len(report["failed"]) == 1 and "repair is off" in report["failed"][0]
+    assert len(report["failed"]) == 1 and "repair is off" in next(iter(report.failed.values()))
     capsys.readouterr()
     report = prepare_stage(str(folder), tmp_path / "on", _cfg(), progress=False)
-    assert report["failed"] == [] and list(report["repaired"]) == ["e_holed"]
+    assert report.failed == {} and list(report["repaired"]) == ["e_holed"]
     err = capsys.readouterr().err  # the repair is printed, not only recorded
     assert "genanalysis: e_holed: " in err and "filled holes" in err
     rec = next(r for r in json.loads((tmp_path / "on" / "shapes.json").read_text()) if r["id"] == "e_holed")
@@ -178,7 +178,7 @@ def test_workers_give_the_same_samples(meshes, tmp_path):
     folder, shapes = meshes
     prepare_stage(str(folder), tmp_path / "one", _cfg(), progress=False)
     report = prepare_stage(str(folder), tmp_path / "two", _cfg(), workers=2, progress=False)
-    assert report["sampled"] == 4
+    assert len(report.done) == 4
     for name in shapes:
         with np.load(tmp_path / "one" / "samples" / f"{name}.npz") as a, \
                 np.load(tmp_path / "two" / "samples" / f"{name}.npz") as b:
@@ -222,7 +222,7 @@ def test_prepare_point_clouds_with_and_without_normals(tmp_path):
     _write_ply_points(folder / "bare.ply", 2.0 * unit + 5.0, None)
     ws = tmp_path / "ws"
     report = prepare_stage(str(folder), ws, _cfg(), progress=False)
-    assert report["failed"] == [] and report["sampled"] == 2
+    assert report.failed == {} and len(report.done) == 2
     records = {r["id"]: r for r in json.loads((ws / "shapes.json").read_text())}
     assert records["oriented"]["sign"] == "normals" and records["bare"]["sign"] == "estimated_normals"
     assert records["oriented"]["kind"] == "pointcloud" and records["oriented"]["num_faces"] == 0
@@ -249,7 +249,7 @@ def test_assign_splits_official_and_by_count():
 def test_prepare_shapenetpart_official_splits(data_root, tmp_path):
     src = data_root / "shapenetpart" / "shapenetcore_partanno_segmentation_benchmark_v0"
     report = prepare_stage(str(src), tmp_path / "ws", _cfg(num_samples=2000), test_count=5, progress=False)
-    assert report["failed"] == [] and report["sampled"] == 16
+    assert report.failed == {} and len(report.done) == 16
     records = {r["category"]: r for r in json.loads((tmp_path / "ws" / "shapes.json").read_text())}
     # README: Earphone, Rocket and Table are in the official test list, the rest in train
     assert sorted(c for c, r in records.items() if r["split"] == "test") == ["Earphone", "Rocket", "Table"]
@@ -262,14 +262,14 @@ def test_prepare_shapenetpart_official_splits(data_root, tmp_path):
 def test_prepare_builtin_family(tmp_path):
     ws = tmp_path / "ws"
     report = prepare_stage("builtin:chair:3", ws, _cfg(num_samples=2000), test_count=1, progress=False)
-    assert report["failed"] == [] and report["sampled"] == 3
+    assert report.failed == {} and len(report.done) == 3
     manifest = ws / "data" / "chair" / "manifest.json"
     stamp = manifest.stat().st_mtime_ns
     records = json.loads((ws / "shapes.json").read_text())
     assert [r["split"] for r in records] == ["train", "train", "test"]
     assert all(r["format"] == "procedural" and r["labels"]["per"] == "face" for r in records)
     again = prepare_stage("builtin:chair:3", ws, _cfg(num_samples=2000), test_count=1, progress=False)
-    assert again["skipped"] == 3 and manifest.stat().st_mtime_ns == stamp
+    assert len(again.skipped) == 3 and manifest.stat().st_mtime_ns == stamp
     from genanalysis.errors import InputError
 
     for bad in ("builtin:", "builtin:chair:x", "builtin:chair:0"):

@@ -267,7 +267,7 @@ def test_segment_outputs_and_export(ws, tmp_path):
         lines = (out / f"{rec['id']}.txt").read_text().split()
         np.testing.assert_array_equal(np.array(lines, int), np.load(ws.segmentation_input_labels(rec["id"])))
     # up to date: a second call skips
-    assert segment_stage(ws, _cfg())["skipped"] is True
+    assert segment_stage(ws, _cfg()).worked is False
 
 
 def test_segment_too_many_parts_writes_nothing(ws, capsys):
@@ -284,26 +284,26 @@ def test_segment_given_parts_and_no_tanal(ws, tmp_path):
     cws = _copy(ws, tmp_path)
     cfg = apply_overrides(_cfg(), ["segment.tangent_cue=false"])
     report = segment_stage(cws, cfg, num_parts=3, force=True)
-    assert report["skipped"] is False and report["num_parts"] <= 3
+    assert report.worked and report["num_parts"] <= 3
     labels = [np.load(cws.segmentation_labels(i)) for i in report["ids"]]
     assert max(int(l.max()) for l in labels) < 3
     assert json.loads(cws.segmentation_summary.read_text())["settings"]["tangent_cue"] is False
     # the angle cue made new over-segments; back to D without --force redoes them again
     angle_segs = {i: np.load(cws.segmentation_overseg(i)) for i in report["ids"]}
     back = segment_stage(cws, _cfg(), num_parts=3)
-    assert back["skipped"] is False
+    assert back.worked
     d_segs = {i: np.load(ws.segmentation_overseg(i)) for i in report["ids"]}
     for i in report["ids"]:
         np.testing.assert_array_equal(np.load(cws.segmentation_overseg(i)), d_segs[i])
     assert any(not np.array_equal(angle_segs[i], d_segs[i]) for i in report["ids"])
     # an analysis redone to the same content leaves the segmentation current; a changed one does not
     first = report["ids"][0]
-    assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is True
+    assert segment_stage(cws, _cfg(), num_parts=3).worked is False
     analyze_stage(cws, _cfg(), shape_ids=[first], force=True)
-    assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is True
+    assert segment_stage(cws, _cfg(), num_parts=3).worked is False
     arrays = dict(np.load(cws.analysis(first)))
     np.savez(cws.analysis(first), **(arrays | {"D": arrays["D"] * 1.01}))
-    assert segment_stage(cws, _cfg(), num_parts=3)["skipped"] is False
+    assert segment_stage(cws, _cfg(), num_parts=3).worked
     # ... and its matches: they are redone, the others kept
     redo = match_stage(cws, _cfg())
     assert redo["done"] and all(first in p.split(":") for p in redo["done"])
@@ -318,15 +318,15 @@ def test_matches_made_for_a_transfer_do_not_change_the_segmentation(ws, tmp_path
     a, b = match_stage(cws, _cfg())["pairs"][0].split(":")
     cws.match(a, b).unlink()
     before = segment_stage(cws, _cfg())
-    assert before["skipped"] is False
+    assert before.worked
     assert f"{a}__{b}" not in json.loads(cws.segmentation_summary.read_text())["matches"]
     assert ensure_matches(cws, _cfg(), [(a, b)]) == {}
     assert match_purpose(cws.match(a, b)) == "transfer"
-    assert segment_stage(cws, _cfg())["skipped"] is True  # the transfer's match is not a Stage IV link
+    assert segment_stage(cws, _cfg()).worked is False  # the transfer's match is not a Stage IV link
     # Stage III adopts it as one of its pairs without recomputing it; then Stage IV uses it
     report = match_stage(cws, _cfg())
     assert f"{a}:{b}" in report["skipped"] and match_purpose(cws.match(a, b)) == "match"
-    assert segment_stage(cws, _cfg())["skipped"] is False
+    assert segment_stage(cws, _cfg()).worked
     assert f"{a}__{b}" in json.loads(cws.segmentation_summary.read_text())["matches"]
 
 
@@ -474,3 +474,15 @@ def test_coseg_protocol_on_meshcnn_edge_labels(data_root, tmp_path):
     for e in entries:
         np.save(ws.segmentation_input_labels(e.id), np.zeros(len(load(e).faces), np.int64))
     assert evaluate_stage(ws, preset("tiny"), protocol="coseg-vote")["mean"] < 0.9
+
+
+def test_stage_report_reads_fields_and_details_and_summarises():
+    from genanalysis.stage_report import StageReport
+
+    r = StageReport("match", done=["a:b"], skipped=["b:a", "a:c"], failed={"c:a": "x.npz: no overlap"},
+                    details={"max_residual": 1e-5})
+    assert r["done"] == ["a:b"] and r["max_residual"] == 1e-5 and r.get("pairs") is None and "max_residual" in r
+    assert r.worked and r.summary() == "1 made, 2 already done, 1 failed"
+    assert not StageReport("segment", skipped=["a"]).worked and StageReport("x").summary() == "nothing to do"
+    with pytest.raises(KeyError):
+        r["pairs"]

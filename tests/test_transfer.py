@@ -119,7 +119,7 @@ def test_transfer_labels_command(ws, tmp_path):
     assert not cws.transfer_labels(ids[0]).exists()  # sources are not targets
     # two sources pool their votes
     report = transfer_labels(cws, _tcfg(), f"{ids[0]},{ids[1]}", labels)
-    assert report["written"] == [ids[2]] and report["sources"] == ids[:2]
+    assert report.done == [ids[2]] and report["sources"] == ids[:2]
 
 
 def test_transfer_labels_to_itself_gives_the_source_labels(ws, tmp_path):
@@ -183,7 +183,7 @@ def test_missing_matches_are_run(ws, tmp_path):
     labels = _exported(cws, tmp_path)
     cws.match(ids[0], ids[1]).unlink()
     report = transfer_labels(cws, _tcfg(), ids[0], labels, targets=[ids[1]])
-    assert report["written"] == [ids[1]] and cws.match(ids[0], ids[1]).exists()
+    assert report.done == [ids[1]] and cws.match(ids[0], ids[1]).exists()
 
 
 # ------------------------------------------------------------------ keypoints and attributes
@@ -353,7 +353,7 @@ def test_region_transfer_protocol(bsrc_ws, capsys):
     (labels / "chair1.txt").write_text("".join(f"{v}\n" for v in src.labels))
     report = transfer_labels(ws, cfg, "chair1", labels, targets=["chair2"])
     out = np.array(ws.transfer_labels("chair2").read_text().split(), dtype=np.int64)
-    assert report["written"] == ["chair2"] and out.shape == (8192,) and out.min() >= 0
+    assert report.done == ["chair2"] and out.shape == (8192,) and out.min() >= 0
     # per-face values of a point cloud are refused, naming the file
     np.save(ws.root.parent / "f.npy", np.zeros(8192))
     with pytest.raises(InputError, match="point cloud") as info:

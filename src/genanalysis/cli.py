@@ -96,9 +96,9 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     cfg = _resolve_config(args, args.workspace)
     report = prepare_stage(args.data, args.workspace, cfg, shard=parse_shard(args.shard), force=args.force,
                            test_count=args.test_count, workers=args.workers)
-    print(f"prepared {report['shapes']} shapes in {report['workspace']}: sampled {report['sampled']}, "
-          f"already done {report['skipped']}, other shards {report['checked']}, failed {len(report['failed'])}")
-    return 0 if not report.get("failed") else 1
+    print(f"prepared {report['shapes']} shapes in {report['workspace']}: sampled {len(report.done)}, "
+          f"already done {len(report.skipped)}, other shards {len(report['checked'])}, failed {len(report.failed)}")
+    return 0 if not report.failed else 1
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -119,7 +119,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
     cfg = _resolve_config(args, args.workspace)
     report = fit_stage(args.workspace, cfg, shape_ids=_ids(args.shapes), shard=parse_shard(args.shard), force=args.force)
-    return 0 if not report.get("failed") else 1
+    return 0 if not report.failed else 1
 
 
 def cmd_reconstruct(args: argparse.Namespace) -> int:
@@ -131,7 +131,7 @@ def cmd_reconstruct(args: argparse.Namespace) -> int:
         cfg.reconstruct.resolution = args.resolution
     report = reconstruct_stage(args.workspace, cfg, shape_ids=_ids(args.shapes), shard=parse_shard(args.shard),
                                force=args.force)
-    return 0 if not report.get("failed") else 1
+    return 0 if not report.failed else 1
 
 
 def cmd_interpolate(args: argparse.Namespace) -> int:
@@ -165,7 +165,7 @@ def cmd_tto(args: argparse.Namespace) -> int:
         cfg.tto.weighting = False
     report = tto_stage(args.workspace, cfg, shape_ids=_ids(args.shapes))
     if report["checkpoint"] is None:
-        print(f"tto skipped: {report['skipped']}")
+        print(f"tto skipped: {report['reason']}")
     else:
         print(f"tto: {len(report['shapes'])} shapes, c1={report['c1']:.4g}, wrote {report['checkpoint']}")
     return 0
@@ -201,7 +201,7 @@ def cmd_segment(args: argparse.Namespace) -> int:
 
     cfg = _resolve_config(args, args.workspace)
     report = segment_stage(args.workspace, cfg, num_parts=args.parts, force=args.force)
-    state = "already done" if report["skipped"] else "segmented"
+    state = "segmented" if report.worked else "already done"
     print(f"{state}: {len(report['ids'])} shapes, {report['num_parts']} parts"
           + (f", {len(report['failed'])} shapes not mapped to their input" if report["failed"] else ""))
     return 0 if not report["failed"] else 1
@@ -211,7 +211,7 @@ def cmd_export_labels(args: argparse.Namespace) -> int:
     from genanalysis.segmentation.stage import export_labels
 
     report = export_labels(args.workspace, args.out)
-    print(f"wrote {len(report['written'])} label files to {report['out']}")
+    print(f"wrote {len(report.done)} label files to {report['out']}")
     return 0
 
 
@@ -227,7 +227,7 @@ def cmd_transfer_labels(args: argparse.Namespace) -> int:
 
     cfg = _transfer_config(args)
     report = transfer_labels(args.workspace, cfg, args.source, args.labels)
-    print(f"wrote labels of {len(report['written'])} shapes to {report['out']}, failed {len(report['failed'])}")
+    print(f"wrote labels of {len(report.done)} shapes to {report['out']}, failed {len(report.failed)}")
     return 0 if not report["failed"] else 1
 
 
@@ -236,7 +236,7 @@ def cmd_transfer_keypoints(args: argparse.Namespace) -> int:
 
     cfg = _transfer_config(args)
     report = transfer_keypoints(args.workspace, cfg, args.source, args.keypoints)
-    print(f"wrote keypoints of {len(report['written'])} shapes to {report['out']}, failed {len(report['failed'])}")
+    print(f"wrote keypoints of {len(report.done)} shapes to {report['out']}, failed {len(report.failed)}")
     return 0 if not report["failed"] else 1
 
 
@@ -245,8 +245,8 @@ def cmd_transfer_attribute(args: argparse.Namespace) -> int:
 
     cfg = _transfer_config(args)
     report = transfer_attribute(args.workspace, cfg, args.source, args.values, on=args.on, name=args.name)
-    print(f"wrote {report['on']} values of {len(report['written'])} shapes to {report['out']}, "
-          f"failed {len(report['failed'])}")
+    print(f"wrote {report['on']} values of {len(report.done)} shapes to {report['out']}, "
+          f"failed {len(report.failed)}")
     return 0 if not report["failed"] else 1
 
 

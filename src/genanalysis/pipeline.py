@@ -27,6 +27,7 @@ from genanalysis.model.train import train_stage, training_checkpoints
 from genanalysis.model.tto import tto_done, tto_stage
 from genanalysis.sdf.prepare import prepare_stage
 from genanalysis.segmentation.stage import export_labels, segment_stage
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, read_json
 
 
@@ -61,16 +62,6 @@ def _has_labels(ws: Workspace) -> bool:
     return any(r.get("labels") for r in ws.read_shapes())
 
 
-def _worked(report: dict[str, Any]) -> bool:
-    """Whether a stage report says something was (re)computed."""
-    keys = ("done", "fitted", "exported", "written")
-    if any(report.get(k) for k in keys) or report.get("sampled"):
-        return True
-    if "skipped" in report and isinstance(report["skipped"], bool):
-        return not report["skipped"]
-    return not any(k in report for k in keys + ("sampled", "skipped"))
-
-
 def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable[[str], None] = print,
                  force: bool = False) -> list[StageResult]:
     """Run every stage on ``data`` into ``workspace`` (see the module docstring)."""
@@ -78,20 +69,19 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
     ws = Workspace(workspace)
     results: list[StageResult] = []
 
-    def stage(name: str, fn: Callable[[], dict | None], skip: bool = False) -> dict:
+    def stage(name: str, fn: Callable[[], StageReport], skip: bool = False) -> StageReport:
         if skip:
             log(f"[{name}] already complete, skipped")
             results.append(StageResult(name, 0.0, True))
-            return {}
+            return StageReport(name)
         log(f"[{name}] ...")
         t0 = time.perf_counter()
-        report = fn() or {}
-        failed = report.get("failed", ()) or ()
-        failed = tuple(f"{k}: {v}" for k, v in failed.items()) if isinstance(failed, dict) else tuple(map(str, failed))
-        skipped = not _worked(report)
-        results.append(StageResult(name, time.perf_counter() - t0, skipped, failed))
-        state = "nothing to do" if skipped else f"done in {results[-1].seconds:.1f} s"
-        log(f"[{name}] {state}" + (f", {len(failed)} failed" if failed else ""))
+        report = fn()
+        failed = tuple(report.failed.values())
+        results.append(StageResult(name, time.perf_counter() - t0, not report.worked, failed))
+        state = f"done in {results[-1].seconds:.1f} s ({report.summary()})" if report.worked else \
+            "nothing to do" + (f" ({report.summary()})" if failed else "")
+        log(f"[{name}] {state}")
         return report
 
     stage("prepare", lambda: prepare_stage(data, ws.root, cfg, force=force))
@@ -99,7 +89,7 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
                                        force=force),
           skip=not force and _training_done(ws, cfg))
     stage("fit", lambda: fit_stage(ws.root, cfg, force=force))
-    stage("tto", lambda: {"done": [tto_stage(ws.root, cfg)["checkpoint"]]},
+    stage("tto", lambda: tto_stage(ws.root, cfg),
           skip=not cfg.tto.enabled or not _has_test_shapes(ws) or (not force and tto_done(ws, cfg)))
     stage("reconstruct", lambda: reconstruct_stage(ws.root, cfg, force=force))
     stage("analyze", lambda: analyze_stage(ws.root, cfg, force=force))
@@ -108,7 +98,7 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
         log(f"[match] max |g| over all pairs: {match['max_residual']:.3g}")
     seg = stage("segment", lambda: segment_stage(ws.root, cfg, force=force))
     stage("export-labels", lambda: export_labels(ws.root),
-          skip=not force and bool(seg) and seg.get("skipped") is True and ws.exported_labels_dir.is_dir())
+          skip=not force and not seg.worked and ws.exported_labels_dir.is_dir())
     protocols = ["chamfer-l2"]
     if _is_procedural(ws):
         protocols.append("procedural-gt")
@@ -117,7 +107,7 @@ def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable
     upstream_changed = any(not r.skipped for r in results if r.name != "prepare") or force
     metrics = read_json(ws.metrics_json) if ws.metrics_json.exists() else {}
     for protocol in protocols:
-        stage(f"evaluate {protocol}", lambda p=protocol: {"done": [evaluate_stage(ws.root, cfg, protocol=p)]},
+        stage(f"evaluate {protocol}", lambda p=protocol: evaluate_stage(ws.root, cfg, protocol=p),
               skip=not upstream_changed and protocol in metrics)
     return results
 

@@ -38,6 +38,7 @@ from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
 from genanalysis.model.device import resolve_device
 from genanalysis.model.reconstruct import read_latent
 from genanalysis.progress import tqdm
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
 
 
@@ -128,7 +129,7 @@ def read_analysis(ws: Workspace, shape_id: str) -> dict[str, np.ndarray]:
 
 
 def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None,
-                  shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
+                  shard: tuple[int, int] = (0, 1), force: bool = False) -> StageReport:
     """Write WS/analysis/<id>.npz for every shape with a code (default) or ``shape_ids``.
 
     An existing output is kept when it loads and was made from the same code, reconstruction,
@@ -137,16 +138,16 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
 
     Returns
     -------
-    dict with ``done``, ``skipped`` (ids) and ``failed`` (id -> one-line message).
+    StageReport with ``done``, ``skipped`` (ids) and ``failed`` (id -> one-line message).
     """
 
     ws = Workspace(ws)
     todo = shard_items(ws.coded_ids(shape_ids, "analyse"), shard)
-    report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
+    report = StageReport("analyze")
     records = {i: analysis_record(ws, cfg, i) for i in todo}
     pending = [i for i in todo if force or not is_readable(ws.analysis(i))
                or provenance.stored_in_npz(ws.analysis(i)) != records[i]]
-    report["skipped"] = [i for i in todo if i not in pending]
+    report.skipped = [i for i in todo if i not in pending]
     if not pending:
         return report
     device = resolve_device(cfg.device)
@@ -164,11 +165,11 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
             arrays = analysis_arrays(model.decoder, z, points, cfg)
         except GenAnalysisError as err:
             message = f"{ws.analysis(shape_id)}: {err.problem}" if err.path is None else str(err)
-            report["failed"][shape_id] = message
+            report.failed[shape_id] = message
             tqdm.write(f"genanalysis: skipped {shape_id}: {message}")
             continue
         atomic_save_npz(ws.analysis(shape_id), **arrays, provenance=provenance.as_array(records[shape_id]))
-        report["done"].append(shape_id)
+        report.done.append(shape_id)
     return report
 
 

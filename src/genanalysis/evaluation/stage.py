@@ -23,6 +23,7 @@ from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_p
 from genanalysis.io.mesh import MESH_SUFFIXES, read_triangles
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import to_frame
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_write_text
 
 def ground_truth_points(ws: Workspace, record: dict[str, Any], gt: str | Path | None = None,
@@ -114,10 +115,12 @@ ALIASES = {"chamfer": "chamfer-l2"}
 
 
 def evaluate_stage(ws: Workspace | str | Path, cfg: Config, protocol: str = "chamfer-l2",
-                   gt: str | Path | None = None) -> dict[str, Any]:
+                   gt: str | Path | None = None) -> StageReport:
     """Run ``protocol`` on the workspace and merge its entry into WS/metrics.json.
 
-    Raises ConfigError for an unknown protocol (listing the known ones). Returns the entry.
+    Raises ConfigError for an unknown protocol (listing the known ones). Returns a StageReport
+    whose ``details`` are the entry (``report["mean"]``, ...); the shapes or pairs a protocol could
+    not evaluate are its ``failed``.
     """
     ws = Workspace(ws)
     name = ALIASES.get(protocol, protocol)
@@ -126,4 +129,6 @@ def evaluate_stage(ws: Workspace | str | Path, cfg: Config, protocol: str = "cha
         raise ConfigError(f"unknown protocol {protocol!r} (known: {known})")
     entry = PROTOCOLS[name](ws, cfg, gt)
     ws.update_metrics({name: entry})
-    return entry
+    failed = entry.get("failed") if isinstance(entry.get("failed"), dict) else {}
+    return StageReport(f"evaluate {name}", done=[name], failed={str(k): str(v) for k, v in failed.items()},
+                       details=entry)

@@ -34,6 +34,7 @@ from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
 from genanalysis.model.device import resolve_device
 from genanalysis.model.reconstruct import read_latent
 from genanalysis.progress import tqdm
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
 
 
@@ -235,7 +236,7 @@ def read_correspondence(ws: Workspace, source: str, target: str, round_trip_tol:
 
 
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,
-                shard: tuple[int, int] = (0, 1), force: bool = False, purpose: str = "match") -> dict[str, Any]:
+                shard: tuple[int, int] = (0, 1), force: bool = False, purpose: str = "match") -> StageReport:
     """Write WS/matches/<src>__<tgt>.npz for ``pairs`` (default: latent-space neighbours of analysed shapes).
 
     A pair is redone when its file is missing or older than either shape's analysis, or with ``force``.
@@ -245,7 +246,7 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
 
     Returns
     -------
-    dict with ``done``, ``skipped`` (pairs as "src:tgt"), ``failed`` ("src:tgt" -> message),
+    StageReport with ``done``, ``skipped`` (pairs as "src:tgt"), ``failed`` ("src:tgt" -> message),
     ``pairs`` (all pairs considered) and ``max_residual`` (largest max |g| over every pair with a
     match file, computed now or before; None when there is none).
     """
@@ -264,18 +265,17 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
         if unknown:
             raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
     todo = shard_items(list(pairs), shard)
-    report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}, "pairs": [f"{a}:{b}" for a, b in pairs],
-                              "max_residual": None}
+    report = StageReport("match", details={"pairs": [f"{a}:{b}" for a, b in pairs], "max_residual": None})
     pending = [p for p in todo if force or _stale(ws, cfg, *p)]
     if purpose == "match":
         for a, b in todo:
             if (a, b) not in pending and match_purpose(ws.match(a, b)) != "match":
                 arrays = read_match(ws, a, b)
                 atomic_save_npz(ws.match(a, b), **(arrays | {"purpose": np.array("match")}))
-    report["skipped"] = [f"{a}:{b}" for a, b in todo if (a, b) not in pending]
+    report.skipped = [f"{a}:{b}" for a, b in todo if (a, b) not in pending]
     residuals = [_stored_residual(ws.match(a, b)) for a, b in todo if (a, b) not in pending]
     residuals = [r for r in residuals if r is not None]
-    report["max_residual"] = max(residuals) if residuals else None
+    report.details["max_residual"] = max(residuals) if residuals else None
     if not pending:
         return report
     device = resolve_device(cfg.device)
@@ -292,11 +292,11 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
             arrays = match_pair(model.decoder, za, zb, cache[a], cache[b], cfg, path) | {"purpose": np.array(purpose)}
         except GenAnalysisError as err:
             message = f"{path}: {err.problem}" if err.path is None else str(err)
-            report["failed"][name] = message
+            report.failed[name] = message
             tqdm.write(f"genanalysis: skipped pair {name}: {message}")
             continue
         atomic_save_npz(path, **arrays, provenance=provenance.as_array(match_record(ws, cfg, a, b)))
         residuals.append(float(arrays["max_residual"]))
-        report["done"].append(name)
-    report["max_residual"] = max(residuals) if residuals else None
+        report.done.append(name)
+    report.details["max_residual"] = max(residuals) if residuals else None
     return report

@@ -23,6 +23,7 @@ from genanalysis.model.decoder import Decoder
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import code_prior, data_loss
 from genanalysis.progress import tqdm
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npy, is_readable, shard_items
 
 
@@ -81,7 +82,7 @@ def _seed(base: int, shape_id: str) -> int:
 
 
 def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None,
-              shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
+              shard: tuple[int, int] = (0, 1), force: bool = False) -> StageReport:
     """Write WS/latents/<id>.npy for the chosen shapes (default: every shape the decoder was not
     trained on: the "test" split, and shapes added to the collection after training).
 
@@ -93,13 +94,13 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
 
     Returns
     -------
-    dict with ``fitted``, ``exported``, ``skipped`` (lists of ids) and ``failed``
-    (id -> message).
+    StageReport: ``done`` the codes written now (trained codes exported to latents/, then the
+    fitted ones; ``details`` ``exported`` and ``fitted`` apart), ``skipped``, ``failed`` (id -> message).
     """
     ws = Workspace(ws)
     device = resolve_device(cfg.device)
     model = load_trained(ws, cfg, device)
-    report: dict[str, Any] = {"fitted": [], "exported": [], "skipped": [], "failed": {}}
+    report = StageReport("fit", details={"fitted": [], "exported": []})
 
     for i, shape_id in enumerate(model.train_ids):
         if shard[1] > 1 and i % shard[1] != shard[0]:
@@ -107,7 +108,8 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
         if is_readable(ws.latent(shape_id)) and not force:
             continue
         atomic_save_npy(ws.latent(shape_id), model.latents[i].float().cpu().numpy())
-        report["exported"].append(shape_id)
+        report.details["exported"].append(shape_id)
+        report.done.append(shape_id)
 
     train_set = set(model.train_ids)
     if shape_ids is None:
@@ -119,17 +121,18 @@ def fit_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     fc = cfg.fit
     for shape_id in tqdm(chosen, desc="fit", disable=not chosen):
         if is_readable(ws.latent(shape_id)) and not force:
-            report["skipped"].append(shape_id)
+            report.skipped.append(shape_id)
             continue
         try:
             samples = load_samples(ws.samples(shape_id))
         except GenAnalysisError as err:
-            report["failed"][shape_id] = str(err)
+            report.failed[shape_id] = str(err)
             tqdm.write(f"genanalysis: skipped {shape_id}: {err}")
             continue
         gen = torch.Generator().manual_seed(_seed(fc.seed, shape_id))
         result = fit_latent(model.decoder, samples, fc.steps, fc.lr, fc.samples_per_step, fc.kl_weight, gen,
                             cfg.train.latent_init_std, cfg.train.loss, cfg.train.clamp)
         atomic_save_npy(ws.latent(shape_id), result.latent.numpy().astype(np.float32))
-        report["fitted"].append(shape_id)
+        report.details["fitted"].append(shape_id)
+        report.done.append(shape_id)
     return report

@@ -18,6 +18,7 @@ from genanalysis.model.checkpoint import load_trained
 from genanalysis.io.writers import write_ply
 from genanalysis.model.device import resolve_device
 from genanalysis.progress import tqdm
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_write_json, load_arrays, shard_items
 
 SdfFn = Callable[[Tensor, Tensor], Tensor]
@@ -136,7 +137,7 @@ def read_latent(ws: Workspace, shape_id: str) -> np.ndarray:
 
 
 def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None,
-                      shard: tuple[int, int] = (0, 1), force: bool = False) -> dict[str, Any]:
+                      shard: tuple[int, int] = (0, 1), force: bool = False) -> StageReport:
     """Write WS/reconstructions/<id>.ply (normalised frame) and <id>.json for shapes with a code.
 
     Default shapes: every id of shapes.json with a file in WS/latents. The JSON holds
@@ -147,7 +148,7 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
 
     Returns
     -------
-    dict with ``done``, ``skipped`` (lists of ids) and ``failed`` (id -> message).
+    StageReport with ``done``, ``skipped`` (lists of ids) and ``failed`` (id -> message).
     """
     ws = Workspace(ws)
     device = resolve_device(cfg.device)
@@ -155,10 +156,10 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     todo = shard_items(ws.coded_ids(shape_ids, "reconstruct"), shard)
     model = load_trained(ws, cfg, device)
     rc = cfg.reconstruct
-    report: dict[str, Any] = {"done": [], "skipped": [], "failed": {}}
+    report = StageReport("reconstruct")
     for shape_id in tqdm(todo, desc="reconstruct", disable=not todo):
         if ws.reconstruction(shape_id).exists() and not force:
-            report["skipped"].append(shape_id)
+            report.skipped.append(shape_id)
             continue
         try:
             z = torch.from_numpy(read_latent(ws, shape_id)).to(device)
@@ -166,8 +167,8 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
                                 min_component_fraction=rc.min_component_fraction)
         except GenAnalysisError as err:
             path = ws.reconstruction(shape_id)
-            report["failed"][shape_id] = f"{path}: {err.problem}" if err.path is None else str(err)
-            tqdm.write(f"genanalysis: skipped {shape_id}: {report['failed'][shape_id]}")
+            report.failed[shape_id] = f"{path}: {err.problem}" if err.path is None else str(err)
+            tqdm.write(f"genanalysis: skipped {shape_id}: {report.failed[shape_id]}")
             continue
         rec = records[shape_id]
         atomic_write_json(ws.reconstruction_meta(shape_id), {
@@ -175,7 +176,7 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
             "resolution": rc.resolution, "checkpoint_step": model.step,
             "vertices": len(mesh.vertices), "faces": len(mesh.faces)})
         write_ply(ws.reconstruction(shape_id), *mesh)
-        report["done"].append(shape_id)
+        report.done.append(shape_id)
     return report
 
 

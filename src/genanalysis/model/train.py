@@ -39,6 +39,7 @@ from genanalysis.model.decoder import Decoder
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import data_loss, init_latents, latent_prior
 from genanalysis.progress import tqdm
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_text
 
 Regularizer = Callable[[Decoder, Tensor, torch.Generator], Tensor]
@@ -147,7 +148,7 @@ def _write_log(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None = None, resume: bool = False,
-                regularizer: Regularizer | None = None, force: bool = False) -> dict[str, Any]:
+                regularizer: Regularizer | None = None, force: bool = False) -> StageReport:
     """Train the decoder and the codes of the "train" split of a workspace.
 
     Parameters
@@ -166,8 +167,8 @@ def train_stage(ws: Workspace | str | Path, cfg: Config, max_steps: int | None =
 
     Returns
     -------
-    dict with ``step`` (the last step), ``checkpoint`` (path), ``losses`` (last row),
-    ``world_size``, ``rank`` (of this process) and ``seconds``.
+    StageReport: ``done`` the checkpoint; ``details`` ``step`` (the last step), ``checkpoint``
+    (path), ``losses`` (last row), ``world_size``, ``rank`` (of this process) and ``seconds``.
 
     Writes WS/config.json, WS/checkpoints/step_<k>.pt and last.pt every
     ``cfg.train.checkpoint_every`` steps and at the end, and WS/logs/train.csv.
@@ -333,8 +334,9 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
     bar.close()
     if info.rank == 0:
         _write_log(log_path, log_rows)
-    return {"step": max(start, total_steps), "checkpoint": str(ws.last_checkpoint), "losses": row,
-            "world_size": info.world, "rank": info.rank, "seconds": time.perf_counter() - t0}
+    return StageReport("train", done=[str(ws.last_checkpoint)],
+                       details={"step": max(start, total_steps), "checkpoint": str(ws.last_checkpoint), "losses": row,
+                                "world_size": info.world, "rank": info.rank, "seconds": time.perf_counter() - t0})
 
 
 def _checkpoint(ws: Workspace, cfg: Config, step: int, ids: list[str], info: DistInfo, decoder: Decoder,

@@ -31,6 +31,7 @@ from genanalysis.model.data import draw_batch, load_samples, select_shapes
 from genanalysis.model.device import resolve_device
 from genanalysis.model.losses import data_loss
 from genanalysis.progress import tqdm
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_torch_save, atomic_write_text, load_arrays
 
 
@@ -133,7 +134,7 @@ def tto_done(ws: Workspace, cfg: Config) -> bool:
     return stored == tto_record(ws, cfg, ids)
 
 
-def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None) -> dict[str, Any]:
+def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | None = None) -> StageReport:
     """Run TTO on the fitted test shapes and write ``WS/checkpoints/tto.pt``.
 
     Parameters
@@ -144,12 +145,14 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
 
     Returns
     -------
-    dict with ``checkpoint`` (path or None), ``shapes``, ``c1``, ``c2``, ``losses`` (last step).
+    StageReport: ``done`` tto.pt (``skipped`` when tto.enabled is false), ``details``
+    ``checkpoint`` (path or None), ``shapes``, ``c1``, ``c2``, ``losses`` (last step), ``reason``.
     """
 
     ws = Workspace(ws)
     if not cfg.tto.enabled:
-        return {"checkpoint": None, "shapes": [], "skipped": "tto.enabled is false"}
+        return StageReport("tto", skipped=["tto"], details={"checkpoint": None, "shapes": [],
+                                                           "reason": "tto.enabled is false"})
     records = select_shapes(ws, split="test" if shape_ids is None else None, ids=shape_ids)
     ids = [str(r["id"]) for r in records]
     device = resolve_device(cfg.device)
@@ -173,5 +176,6 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
     writer.writeheader()
     writer.writerows(result.log)
     atomic_write_text(ws.logs_dir / "tto.csv", text.getvalue())
-    return {"checkpoint": str(ws.tto_checkpoint), "shapes": ids, "c1": result.c1, "c2": result.c2,
-            "losses": result.log[-1] if result.log else {}}
+    return StageReport("tto", done=[str(ws.tto_checkpoint)], details={
+        "checkpoint": str(ws.tto_checkpoint), "shapes": ids, "c1": result.c1, "c2": result.c2,
+        "losses": result.log[-1] if result.log else {}})

@@ -32,6 +32,7 @@ from genanalysis.sdf.normals import estimate_normals
 from genanalysis.sdf.pointcloud import sample_sdf_pointcloud
 from genanalysis.sdf.repair import repair_mesh
 from genanalysis.sdf.sampling import SdfSamples
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, read_json, shard_items
 
 BUILTIN_COUNT = 16
@@ -280,7 +281,7 @@ def _report(line: str) -> None:
 
 def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[int, int] = (0, 1),
                   force: bool = False, test_count: int | None = None, workers: int = 1,
-                  progress: bool = True) -> dict[str, Any]:
+                  progress: bool = True) -> StageReport:
     """Normalise and sample the SDF of every shape of ``data`` into ``workspace``.
 
     Parameters
@@ -304,11 +305,12 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
 
     Returns
     -------
-    dict
-        ``shapes`` (records written), ``sampled``, ``skipped``, ``checked`` (counts), ``repaired``
-        (id -> what the repair changed, for the shapes sampled now; also printed),
-        ``failed`` (one line per bad shape of this shard, "file: problem"; shard 0 also
-        lists the files the scan could not read).
+    StageReport
+        ``done``: the ids sampled now; ``skipped``: those whose samples existed; ``failed``:
+        id (or unlisted file) -> "file: problem" for each bad shape of this shard (shard 0 also
+        reports the files the scan could not read); ``details``: ``shapes`` (records written),
+        ``checked`` (ids of other shards), ``repaired`` (id -> what the repair changed, for the
+        shapes sampled now; also printed), ``workspace``.
     """
 
     ws = Workspace(workspace)
@@ -334,28 +336,29 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
     tasks = [_Task(e, cfg.data, str(ws.samples(e.id)), e.id in own, force) for e in entries]
 
     records: list[dict[str, Any]] = []
-    counts = {"sampled": 0, "skipped": 0, "checked": 0}
-    failed: list[str] = []
+    report = StageReport("prepare", details={"checked": [], "repaired": {}, "workspace": str(ws.root)})
     if shard[0] == 0:  # files the scan could not list: reported once, by the first shard
         for problem in getattr(dataset, "problems", []):
-            failed.append(problem)
+            report.failed[problem.split(": ")[0]] = problem
             _report(problem)
     bar = tqdm(_run(tasks, workers), total=len(tasks), desc="prepare", unit="shape", disable=not progress,
                file=sys.stderr)
-    repaired: dict[str, list[str]] = {}
+    repaired = report.details["repaired"]
     for outcome in bar:
         if outcome.record is not None:
             records.append(outcome.record)
-            counts[outcome.status] += 1
+            {"sampled": report.done, "skipped": report.skipped, "checked": report.details["checked"]}[
+                outcome.status].append(outcome.id)
             if outcome.status == "sampled" and outcome.record.get("repair"):
                 repaired[outcome.id] = list(outcome.record["repair"])
                 tqdm.write(f"genanalysis: {outcome.id}: {'; '.join(repaired[outcome.id])}", file=sys.stderr)
         elif outcome.id in own:
-            failed.append(outcome.problem)
+            report.failed[outcome.id] = outcome.problem
             _report(outcome.problem)
     assign_splits(records, cfg.data.test_count)
     ws.root.mkdir(parents=True, exist_ok=True)
     ws.write_shapes(records)
     ws.write_config(cfg)
-    return {"shapes": len(records), **counts, "failed": failed, "repaired": repaired, "workspace": str(ws.root)}
+    report.details["shapes"] = len(records)
+    return report
 

@@ -33,6 +33,7 @@ from genanalysis.segmentation.affinity import Correspondence
 from genanalysis.segmentation.cosegment import cosegment
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.transfer import surface_face_labels, transfer_face_labels, transfer_point_labels
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import (Workspace, atomic_save_npy, atomic_write_json, atomic_write_text, is_readable,
     load_arrays, read_json)
 
@@ -104,7 +105,7 @@ def cosegment_options(cfg: Config) -> dict[str, Any]:
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
-                  force: bool = False) -> dict[str, Any]:
+                  force: bool = False) -> StageReport:
     """Co-segment every analysed shape; see the module docstring for the outputs.
 
     Parameters
@@ -114,8 +115,9 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
 
     Returns
     -------
-    dict with ``num_parts``, ``ids``, ``skipped`` (bool), ``failed`` (id -> message: input shapes
-    whose labels could not be mapped back).
+    StageReport: ``done`` (the ids, when segmented now) or ``skipped`` (when up to date),
+    ``failed`` (id -> message: input shapes whose labels could not be mapped back),
+    ``details`` ``num_parts`` and ``ids``.
 
     Raises
     ------
@@ -137,8 +139,8 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     previous = read_json(ws.segmentation_summary) if ws.segmentation_summary.exists() else {}
     inputs = _inputs(ws, ids, match_names)
     if not force and previous and _up_to_date(ws, previous, ids, settings, match_names, inputs):
-        return {"num_parts": previous["num_parts"], "ids": ids, "skipped": True,
-                "failed": previous.get("failed", {})}
+        return StageReport("segment", skipped=ids, failed=previous.get("failed", {}),
+                           details={"num_parts": previous["num_parts"], "ids": ids})
     # over-segments depend on the distance cue, m and k only: reuse them when those are unchanged
     same_cue = bool(previous) and all(previous.get("settings", {}).get(key) == settings[key]
                                       for key in ("num_oversegments", "tangent_cue", "k"))
@@ -192,8 +194,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
                "matches_used": len(correspondences), "matches": match_names, "settings": settings, "failed": failed,
                "k_scores": result.k_scores.tolist(), "inputs": inputs}
     atomic_write_json(ws.segmentation_summary, summary)
-    return {"num_parts": int(result.num_parts), "ids": ids, "skipped": False, "failed": failed,
-            "done": ids}
+    return StageReport("segment", done=ids, failed=failed, details={"num_parts": int(result.num_parts), "ids": ids})
 
 
 def _inputs(ws: Workspace, ids: list[str], match_names: list[str]) -> dict[str, str | None]:
@@ -225,12 +226,12 @@ def _write_input_labels(ws: Workspace, cfg: Config, record: dict[str, Any], samp
               labels=labels, label_on="face" if is_mesh else "vertex")
 
 
-def export_labels(ws: Workspace | str | Path, out: str | Path | None = None) -> dict[str, Any]:
+def export_labels(ws: Workspace | str | Path, out: str | Path | None = None) -> StageReport:
     """Write ``<out>/<id>.txt`` (default WS/segmentation/export): one label per input point or face.
 
     Returns
     -------
-    dict with ``out`` (folder), ``written`` (ids) and ``counts`` (id -> number of labels).
+    StageReport: ``done`` (ids written), ``details`` ``out`` (folder) and ``counts`` (id -> number of labels).
     """
     ws = Workspace(ws)
     ws.require(ws.segmentation_summary, "segmentation", "genanalysis segment")
@@ -249,4 +250,4 @@ def export_labels(ws: Workspace | str | Path, out: str | Path | None = None) -> 
         counts[shape_id] = int(labels.size)
     if not written:
         raise WorkspaceError("no per-input labels to export (rerun `genanalysis segment`)", ws.segmentation_dir)
-    return {"out": str(folder), "written": written, "counts": counts}
+    return StageReport("export-labels", done=written, details={"out": str(folder), "counts": counts})

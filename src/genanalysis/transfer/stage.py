@@ -33,6 +33,7 @@ from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import from_frame, to_frame
 from genanalysis.segmentation.stage import input_labels, read_input_shape
 from genanalysis.transfer.carry import carry_keypoints, carry_labels, carry_values, values_at_samples
+from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text
 
 
@@ -109,7 +110,7 @@ def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> 
     report = match_stage(ws, cfg, pairs=missing, purpose="transfer")
     for a, b in missing:
         if not ws.match(a, b).exists():
-            failed[(a, b)] = report["failed"].get(f"{a}:{b}", f"{ws.match(a, b)}: match {a} -> {b} failed")
+            failed[(a, b)] = report.failed.get(f"{a}:{b}", f"{ws.match(a, b)}: match {a} -> {b} failed")
     return failed
 
 
@@ -196,7 +197,7 @@ def _check_settings(cfg: Config) -> None:
 
 
 def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list[str], labels_dir: str | Path,
-                    targets: list[str] | None = None) -> dict[str, Any]:
+                    targets: list[str] | None = None) -> StageReport:
     """``transfer-labels``: labels of the source shapes onto every other shape.
 
     Parameters
@@ -207,7 +208,7 @@ def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list
 
     Returns
     -------
-    dict with ``written`` (target ids), ``failed`` (id -> one-line message), ``sources``, ``out`` (folder).
+    StageReport with ``done`` (target ids), ``failed`` (id -> one-line message), ``details`` ``sources``, ``out`` (folder).
     Every source label file is checked before anything is written.
     """
 
@@ -228,20 +229,19 @@ def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list
         sample_labels[s] = source_sample_labels(ws, s, shape, labels)
     tids = _targets(ws, records, sources, targets)
     failed_pairs = ensure_matches(ws, cfg, [(s, t) for t in tids for s in sources])
-    report: dict[str, Any] = {"written": [], "failed": {}, "sources": sources,
-                              "out": str(ws.transfer_dir / "labels")}
+    report = StageReport("transfer-labels", details={"sources": sources, "out": str(ws.transfer_dir / "labels")})
     for t in tqdm(tids, desc="transfer labels"):
         try:
             shape = read_input_shape(records[t])
             out, used = vote_target_labels(ws, cfg, t, shape, sample_labels, failed_pairs)
         except GenAnalysisError as err:
-            report["failed"][t] = str(err)
+            report.failed[t] = str(err)
             tqdm.write(f"genanalysis: no labels for {t}: {err}")
             continue
         atomic_write_text(ws.transfer_labels(t), "".join(f"{int(v)}\n" for v in out))
-        report["written"].append(t)
-    if not report["written"] and report["failed"]:
-        raise WorkspaceError(f"no target got labels ({next(iter(report['failed'].values()))})")
+        report.done.append(t)
+    if not report.done and report.failed:
+        raise WorkspaceError(f"no target got labels ({next(iter(report.failed.values()))})")
     return report
 
 
@@ -294,12 +294,12 @@ def carry_keypoints_to(ws: Workspace, source: str, target: str, keypoints_norm: 
 
 
 def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, keypoints_file: str | Path,
-                       targets: list[str] | None = None) -> dict[str, Any]:
+                       targets: list[str] | None = None) -> StageReport:
     """``transfer-keypoints``: keypoints of a source (its input frame) onto every other shape.
 
     Writes WS/transfer/keypoints/<id>.json per target: ``xyz`` in the target's input
     frame, ``nearest`` the index of the nearest target input point (vertex), ``confidence``
-    the match weight of the carried samples. Returns ``written``, ``failed``, ``out``.
+    the match weight of the carried samples. Returns a StageReport: ``done`` (target ids), ``failed``, ``details`` ``out``.
     """
 
     ws = Workspace(ws)
@@ -309,7 +309,7 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
     xyz = to_frame(records[source], np.stack([k["xyz"] for k in kps]))
     tids = _targets(ws, records, [source], targets)
     failed_pairs = ensure_matches(ws, cfg, [(source, t) for t in tids])
-    report: dict[str, Any] = {"written": [], "failed": {}, "out": str(ws.transfer_dir / "keypoints")}
+    report = StageReport("transfer-keypoints", details={"out": str(ws.transfer_dir / "keypoints")})
     for t in tqdm(tids, desc="transfer keypoints"):
         try:
             if (source, t) in failed_pairs:
@@ -318,7 +318,7 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
             shape = read_input_shape(records[t])
             nearest = cKDTree(shape.points).query(moved.points)[1]
         except GenAnalysisError as err:
-            report["failed"][t] = str(err)
+            report.failed[t] = str(err)
             tqdm.write(f"genanalysis: no keypoints for {t}: {err}")
             continue
         pos = from_frame(records[t], moved.points)
@@ -327,9 +327,9 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
             "keypoints": [{"name": k["name"], "semantic_id": k["semantic_id"], "xyz": p.tolist(),
                            "nearest": int(n), "confidence": float(c)}
                           for k, p, n, c in zip(kps, pos, nearest, moved.confidence)]})
-        report["written"].append(t)
-    if not report["written"] and report["failed"]:
-        raise WorkspaceError(f"no target got keypoints ({next(iter(report['failed'].values()))})")
+        report.done.append(t)
+    if not report.done and report.failed:
+        raise WorkspaceError(f"no target got keypoints ({next(iter(report.failed.values()))})")
     return report
 
 
@@ -371,7 +371,7 @@ def _resolve_on(shape, on: str | None, rows: int, path: Path) -> str:
 
 def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, values_file: str | Path,
                        on: str | None = None, targets: list[str] | None = None,
-                       name: str | None = None) -> dict[str, Any]:
+                       name: str | None = None) -> StageReport:
     """``transfer-attribute``: a per-point / per-vertex (or per-face) array of a source onto every other shape.
 
     The array's rows are read at the source's samples (nearest input point, or the face
@@ -379,7 +379,7 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
     target's input points (or face centroids) by a weighted softmax k-NN average
     (integer 1-D arrays, e.g. ids: a weighted vote; other integer arrays, e.g. uint8
     colours: averaged and rounded). Written to WS/transfer/attributes/<name>/<id>.npy
-    (``name``: the file's stem). Returns ``written``, ``failed``, ``out``, ``on``.
+    (``name``: the file's stem). Returns a StageReport: ``done`` (target ids), ``failed``, ``details`` ``out``, ``on``.
     """
 
     ws = Workspace(ws)
@@ -395,7 +395,7 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
     tids = _targets(ws, records, [source], targets)
     failed_pairs = ensure_matches(ws, cfg, [(source, t) for t in tids])
     tc = cfg.transfer
-    report: dict[str, Any] = {"written": [], "failed": {}, "on": on, "out": str(ws.transfer_dir / "attributes" / name)}
+    report = StageReport("transfer-attribute", details={"on": on, "out": str(ws.transfer_dir / "attributes" / name)})
     for t in tqdm(tids, desc="transfer attribute"):
         try:
             if (source, t) in failed_pairs:
@@ -422,11 +422,11 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
                     out = np.clip(out, info.min, info.max) if info is not None else out > 0.5
                 out = out.astype(values.dtype)
         except GenAnalysisError as err:
-            report["failed"][t] = str(err)
+            report.failed[t] = str(err)
             tqdm.write(f"genanalysis: no {name} for {t}: {err}")
             continue
         atomic_save_npy(ws.transfer_attribute(name, t), out)
-        report["written"].append(t)
-    if not report["written"] and report["failed"]:
-        raise WorkspaceError(f"no target got {name} ({next(iter(report['failed'].values()))})")
+        report.done.append(t)
+    if not report.done and report.failed:
+        raise WorkspaceError(f"no target got {name} ({next(iter(report.failed.values()))})")
     return report
