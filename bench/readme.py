@@ -32,7 +32,9 @@ from genanalysis.evaluation.ladder import ladder
 from genanalysis.workspace import Workspace
 
 COMMAND = ["genanalysis", "run", "--data", "builtin:chair:12", "--preset", "cpu", "--quiet"]
-RUNGS = ("samples", "over-segments", "oracle", "frame-nn", "ours", "trivial k-means")
+#: Ladder rungs shown, and their column names.
+RUNGS = {"samples": "samples", "over-segments": "over-seg", "oracle": "oracle", "frame-nn": "on frame-nn",
+         "ours": "on ours", "trivial k-means": "trivial"}
 
 
 def run_seed(folder: Path, seed: int, threads: int | None) -> float:
@@ -59,9 +61,9 @@ def figures(ws: Workspace, seconds: float) -> dict:
     K = json.loads(ws.segmentation_summary.read_text())["num_parts"]
     rungs = {r["rung"]: 100 * r["mean"] for r in ladder(ws, ws.read_config(), None)}
     return {"minutes": seconds / 60, "CD x1e3": 1e3 * m["chamfer-l2"]["mean"], "co-seg": 100 * m["coseg-vote"]["mean"],
-            "K": K, "error": gt["mean_error"], "frame-nn": gt["frame_nn_error"],
+            "K": K, "error": gt["mean_error"], "frame-nn error": gt["frame_nn_error"],
             "closer %": 100 * gt["closer_fraction"], "conf shared %": 100 * gt["confident_shared"],
-            "conf absent %": 100 * gt["confident_absent"]} | {r: rungs[r] for r in RUNGS}
+            "conf absent %": 100 * gt["confident_absent"]} | {name: rungs[r] for r, name in RUNGS.items()}
 
 
 def main() -> None:
@@ -76,7 +78,7 @@ def main() -> None:
         seconds = run_seed(folder, seed, args.threads)
         rows.append({"seed": seed} | figures(Workspace(folder / "ws"), seconds))
     keys = [k for k in rows[0] if k != "seed"]
-    fmt = {"error": "{:.3f}", "frame-nn": "{:.3f}", "CD x1e3": "{:.2f}", "K": "{:d}"}
+    fmt = {"error": "{:.3f}", "frame-nn error": "{:.3f}", "CD x1e3": "{:.2f}", "K": "{:d}"}
     lo = {k: min(r[k] for r in rows) for k in keys}
     hi = {k: max(r[k] for r in rows) for k in keys}
     span = {"seed": "range"} | {k: fmt.get(k, "{:.1f}").format(lo[k]) + "–" + fmt.get(k, "{:.1f}").format(hi[k])

@@ -4,7 +4,7 @@
 set -euo pipefail
 ws=${1:?usage: report_screenshot.sh WS OUT.png}
 out=${2:?usage: report_screenshot.sh WS OUT.png}
-genanalysis report --workspace "$ws" --quiet
+genanalysis report --workspace "$ws"
 profile=$(mktemp -d)
 trap 'rm -rf "$profile"' EXIT
 chromium --headless --no-sandbox --disable-gpu --enable-unsafe-swiftshader --use-angle=swiftshader \

@@ -486,3 +486,12 @@ def test_stage_report_reads_fields_and_details_and_summarises():
     assert not StageReport("segment", skipped=["a"]).worked and StageReport("x").summary() == "nothing to do"
     with pytest.raises(KeyError):
         r["pairs"]
+
+
+def test_reconstructions_are_redone_when_their_code_or_settings_change_only(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    ids = [r["id"] for r in cws.read_shapes()]
+    assert reconstruct_stage(cws, _cfg()).done == []  # made from the same code, decoder and settings
+    again = reconstruct_stage(cws, apply_overrides(_cfg(), [f"reconstruct.resolution={_cfg().reconstruct.resolution + 8}"]))
+    assert sorted(again.done) == sorted(ids)
+    assert json.loads(cws.reconstruction_meta(ids[0]).read_text())["resolution"] == _cfg().reconstruct.resolution + 8

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
@@ -11,15 +12,16 @@ import trimesh
 from scipy.interpolate import RegularGridInterpolator
 from torch import Tensor
 
+from genanalysis import provenance
 from genanalysis.aaap.surface import grid_mesh
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
-from genanalysis.model.checkpoint import load_trained
 from genanalysis.io.writers import write_ply
+from genanalysis.model.checkpoint import load_trained
 from genanalysis.model.device import resolve_device
 from genanalysis.progress import tqdm
 from genanalysis.stage_report import StageReport
-from genanalysis.workspace import Workspace, atomic_write_json, load_arrays, shard_items
+from genanalysis.workspace import Workspace, atomic_write_json, load_arrays, read_json, shard_items
 
 SdfFn = Callable[[Tensor, Tensor], Tensor]
 
@@ -158,7 +160,8 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     rc = cfg.reconstruct
     report = StageReport("reconstruct")
     for shape_id in tqdm(todo, desc="reconstruct", disable=not todo):
-        if ws.reconstruction(shape_id).exists() and not force:
+        made_from = reconstruction_record(ws, cfg, shape_id)
+        if not force and ws.reconstruction(shape_id).exists() and _stored_record(ws, shape_id) == made_from:
             report.skipped.append(shape_id)
             continue
         try:
@@ -171,13 +174,28 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
             tqdm.write(f"genanalysis: skipped {shape_id}: {report.failed[shape_id]}")
             continue
         rec = records[shape_id]
+        write_ply(ws.reconstruction(shape_id), *mesh)
+        # the JSON last: it seals the mesh with what it was made from
         atomic_write_json(ws.reconstruction_meta(shape_id), {
             "id": shape_id, "center": rec.get("center"), "scale": rec.get("scale"), "frame": "normalised",
             "resolution": rc.resolution, "checkpoint_step": model.step,
-            "vertices": len(mesh.vertices), "faces": len(mesh.faces)})
-        write_ply(ws.reconstruction(shape_id), *mesh)
+            "vertices": len(mesh.vertices), "faces": len(mesh.faces), "provenance": made_from})
         report.done.append(shape_id)
     return report
+
+
+def reconstruction_record(ws: Workspace, cfg: Config, shape_id: str) -> str:
+    """What WS/reconstructions/<id>.ply is made from: the code, the trained decoder and the
+    marching-cubes settings that change the mesh (:mod:`genanalysis.provenance`)."""
+    settings = {k: v for k, v in dataclasses.asdict(cfg.reconstruct).items() if k != "chunk"}
+    return provenance.record("reconstruction/1", {"code": ws.latent(shape_id), "model": ws.last_checkpoint}, settings)
+
+
+def _stored_record(ws: Workspace, shape_id: str) -> str | None:
+    try:
+        return read_json(ws.reconstruction_meta(shape_id)).get("provenance")
+    except (WorkspaceError, AttributeError):
+        return None
 
 
 def interpolate_stage(ws: Workspace | str | Path, cfg: Config, source: str, target: str, steps: int = 5,
