@@ -141,7 +141,7 @@ def test_choose_sources_errors():
     (lambda: knn_vote_labels(np.zeros((2, 3)), np.full((1, 3), np.nan), np.array([0])), "non-finite"),
     (lambda: knn_vote_labels(np.zeros((1, 3)), np.zeros((1, 3)), [0], source_weights=[1.0, 2.0]), r"shape \(1,\)"),
     (lambda: label_transfer_pdc([np.array([0, 1])], [np.array([0])]), "has 1 labels but gt_labels has 2"),
-    (lambda: label_transfer_pdc([np.array([0])], []), "has 1 shapes"),
+    (lambda: label_transfer_pdc([np.array([0])], []), "pred_labels has 0 shapes but gt_labels has 1"),
     (lambda: index_vote_labels([np.array([0, 3])], [np.array([0, 1])]), "outside -1..1"),
     (lambda: index_vote_labels([np.array([0]), np.array([0, 0])], [np.array([0]), np.array([1])]),
      "has 2 entries"),

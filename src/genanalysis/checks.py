@@ -62,6 +62,22 @@ def same_length(a: Sequence, b: Sequence, name_a: str, name_b: str) -> None:
         raise InputError(f"{name_a} is empty: nothing to evaluate")
 
 
+def label_pairs(pred: Sequence, gt: Sequence, name_pred: str, name_gt: str,
+                item: str = "shape") -> list[tuple[np.ndarray, np.ndarray]]:
+    """Validated (predicted, true) label arrays of each shape: same count of shapes, integer
+    labels, the same (non-zero) number of elements per shape."""
+    same_length(pred, gt, name_pred, name_gt)
+    out = []
+    for s, (p, g) in enumerate(zip(pred, gt)):
+        p, g = as_labels(p, f"{name_pred}[{s}]"), as_labels(g, f"{name_gt}[{s}]")
+        if p.shape != g.shape:
+            raise InputError(f"{item} {s}: {name_pred} has {p.size} labels but {name_gt} has {g.size}")
+        if p.size == 0:
+            raise InputError(f"{item} {s}: no labelled elements")
+        out.append((p, g))
+    return out
+
+
 def part_list(parts, name: str = "parts") -> np.ndarray:
     """Return ``parts`` as a non-empty 1-D int64 array of distinct labels."""
     arr = as_labels(parts, name)

@@ -290,6 +290,21 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- parser
+def _ws_command(sub, name: str, help: str, shapes: str | None = None, shard: bool = False,
+                config: bool = True) -> argparse.ArgumentParser:
+    """A subcommand that works on a workspace given as ``--workspace WS``; with ``shapes`` (what
+    the default selection is) a ``--shapes`` list, with ``shard`` the ``--shard i/N`` option."""
+    p = sub.add_parser(name, help=help)
+    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    if shapes is not None:
+        p.add_argument("--shapes", help=f"comma-separated ids (default: {shapes})")
+    if config:
+        _add_config_args(p)
+    if shard:
+        _add_shard_args(p)
+    return p
+
+
 def _add_workspace_positional(p: argparse.ArgumentParser) -> None:
     """``--workspace WS`` like every other command, the positional WS kept as an alias."""
     p.add_argument("workspace_positional", nargs="?", metavar="WS", help="the workspace (same as --workspace)")
@@ -325,123 +340,87 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the meshes, labels, keypoints and manifest.json")
     p.set_defaults(func=cmd_make_shapes)
 
-    p = sub.add_parser("prepare", help="normalise shapes and sample SDF values into a workspace")
+    p = _ws_command(sub, "prepare", help="normalise shapes and sample SDF values into a workspace", shard=True)
     p.add_argument("data", help="dataset folder, file, or builtin:<family>[:<count>]")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--test-count", type=int, metavar="N",
                    help="last N shapes (id order) form the test split, unless the source has official splits")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    _add_config_args(p)
-    _add_shard_args(p)
     p.set_defaults(func=cmd_prepare)
 
-    p = sub.add_parser("train", help="train the auto-decoder (Stage I)")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
-    _add_config_args(p)
+    p = _ws_command(sub, "train", help="train the auto-decoder (Stage I)")
     p.add_argument("--max-steps", type=int, help="stop after this many steps in total")
     p.add_argument("--resume", action="store_true",
                    help="continue from WS/checkpoints/last.pt (or the newest step_<k>.pt that loads)")
     p.add_argument("--force", action="store_true", help="train from step 0, removing the checkpoints already there")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("fit", help="fit latent codes of shapes with the weights frozen")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
-    p.add_argument("--shapes", help="comma-separated ids (default: the test split)")
-    _add_config_args(p)
-    _add_shard_args(p)
+    p = _ws_command(sub, "fit", "fit latent codes of shapes with the weights frozen", shapes="the test split",
+                    shard=True)
     p.set_defaults(func=cmd_fit)
 
-    p = sub.add_parser("reconstruct", help="marching-cubes meshes of g(., z) = 0")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
-    p.add_argument("--shapes", help="comma-separated ids (default: all with a code)")
+    p = _ws_command(sub, "reconstruct", "marching-cubes meshes of g(., z) = 0", shapes="all with a code", shard=True)
     p.add_argument("--resolution", type=int, help="grid resolution (default: the config's)")
-    _add_config_args(p)
-    _add_shard_args(p)
     p.set_defaults(func=cmd_reconstruct)
 
-    p = sub.add_parser("interpolate", help="meshes along the segment between two shapes' codes")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "interpolate", help="meshes along the segment between two shapes' codes")
     p.add_argument("--source", required=True, metavar="ID", help="shape id at t = 0")
     p.add_argument("--target", required=True, metavar="ID", help="shape id at t = 1")
     p.add_argument("--steps", type=int, default=5, help="meshes along the code segment, ends included (default 5)")
     p.add_argument("--out", help="folder (default: WS/interpolations/<src>__<tgt>)")
-    _add_config_args(p)
     p.set_defaults(func=cmd_interpolate)
 
-    p = sub.add_parser("evaluate", help="compute a metric and add it to WS/metrics.json")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "evaluate", help="compute a metric and add it to WS/metrics.json")
     p.add_argument("--protocol", "--metric", dest="protocol", default="chamfer-l2",
                    help=f"one of {', '.join(PROTOCOL_NAMES)} (default chamfer-l2, alias chamfer)")
     p.add_argument("--gt", help="ground-truth folder where the protocol needs one")
-    _add_config_args(p)
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("tto", help="test-time optimisation around the fitted test codes")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
-    p.add_argument("--shapes", help="comma-separated ids (default: the test split)")
+    p = _ws_command(sub, "tto", "test-time optimisation around the fitted test codes", shapes="the test split")
     p.add_argument("--no-weighting", action="store_true", help="ablation: w = 1 in the ball")
-    _add_config_args(p)
     p.set_defaults(func=cmd_tto)
 
-    p = sub.add_parser("analyze", help="Stage II: variation fields and distance matrix D per shape")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
-    p.add_argument("--shapes", help="comma-separated ids (default: all with a code)")
-    _add_config_args(p)
-    _add_shard_args(p)
+    p = _ws_command(sub, "analyze", "Stage II: variation fields and distance matrix D per shape",
+                    shapes="all with a code", shard=True)
     p.set_defaults(func=cmd_analyze)
 
-    p = sub.add_parser("match", help="Stage III: dense correspondences with confidence between shapes")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "match", help="Stage III: dense correspondences with confidence between shapes", shard=True)
     p.add_argument("--pairs", metavar="A:B,C:D",
                    help="ordered pairs (default: each shape's match.neighbours nearest codes, both directions)")
-    _add_config_args(p)
-    _add_shard_args(p)
     p.set_defaults(func=cmd_match)
 
-    p = sub.add_parser("segment", help="Stage IV: consistent part labels over the analysed collection")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "segment", help="Stage IV: consistent part labels over the analysed collection")
     p.add_argument("--parts", type=int, metavar="K", help="number of parts (default: the config's, else automatic)")
     p.add_argument("--force", action="store_true", help="redo even if the segmentation is up to date")
-    _add_config_args(p)
     p.set_defaults(func=cmd_segment)
 
-    p = sub.add_parser("export-labels", help="write <id>.txt, one part label per input point or face")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "export-labels", config=False, help="write <id>.txt, one part label per input point or face")
     p.add_argument("--out", metavar="DIR", help="folder (default: WS/segmentation/export)")
     p.set_defaults(func=cmd_export_labels)
 
-    p = sub.add_parser("transfer-labels", help="carry part labels of source shapes to every other shape")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "transfer-labels", help="carry part labels of source shapes to every other shape")
     p.add_argument("--source", required=True, metavar="ID[,ID...]", help="labelled source shape(s)")
     p.add_argument("--labels", required=True, metavar="DIR", help="folder of <id>.txt, one label per input point/face")
     p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
-    _add_config_args(p)
     p.set_defaults(func=cmd_transfer_labels)
 
-    p = sub.add_parser("transfer-keypoints", help="carry keypoints of a source shape to every other shape")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "transfer-keypoints", help="carry keypoints of a source shape to every other shape")
     p.add_argument("--source", required=True, metavar="ID", help="the labelled source shape")
     p.add_argument("--keypoints", required=True, metavar="FILE.json",
                    help='{"keypoints": [{"name"/"semantic_id", "xyz"}]} or KeypointNet annotations')
     p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
-    _add_config_args(p)
     p.set_defaults(func=cmd_transfer_keypoints)
 
-    p = sub.add_parser("transfer-attribute", help="carry a per-point/vertex/face array of a source to every other shape")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
+    p = _ws_command(sub, "transfer-attribute", help="carry a per-point/vertex/face array of a source to every other shape")
     p.add_argument("--source", required=True, metavar="ID", help="the labelled source shape")
     p.add_argument("--values", required=True, metavar="FILE.npy", help="one row per input point/vertex (or face)")
     p.add_argument("--on", choices=["points", "vertices", "faces"], help="what the rows are (default: by count)")
     p.add_argument("--name", help="output name (default: the file's stem)")
     p.add_argument("--no-match", action="store_true", help="do not run missing source->target matches (error)")
-    _add_config_args(p)
     p.set_defaults(func=cmd_transfer_attribute)
 
-    p = sub.add_parser("run", help="all stages end to end, resuming whatever is already done")
+    p = _ws_command(sub, "run", help="all stages end to end, resuming whatever is already done")
     p.add_argument("--data", required=True, help="dataset folder or builtin:<family>[:<count>]")
-    p.add_argument("--workspace", required=True, metavar="WS", help="the workspace folder (made by prepare or run)")
     p.add_argument("--force", action="store_true", help="redo every stage")
-    _add_config_args(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("report", help="write one self-contained, interactive HTML file of a workspace's results "

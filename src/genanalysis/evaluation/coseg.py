@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from genanalysis.errors import InputError
-from genanalysis.checks import as_labels, as_weights, index_in, part_list, same_length
+from genanalysis.checks import as_weights, index_in, label_pairs, part_list
 
 
 class CosegResult(NamedTuple):
@@ -63,18 +63,12 @@ class _Confusion(NamedTuple):
 
 def _confusion(pred: Sequence, gt: Sequence, parts, areas: Sequence | None) -> _Confusion:
     """Validate the inputs and build the per-shape confusion matrices."""
-    same_length(pred, gt, "pred", "gt")
+    pairs = label_pairs(pred, gt, "pred", "gt")
     parts = part_list(parts)
     if areas is not None and len(areas) != len(gt):
         raise InputError(f"areas has {len(areas)} shapes but gt has {len(gt)}")
     preds, gts, ws = [], [], []
-    for s, (p, g) in enumerate(zip(pred, gt)):
-        p = as_labels(p, f"pred[{s}]")
-        g = as_labels(g, f"gt[{s}]")
-        if p.shape != g.shape:
-            raise InputError(f"shape {s}: pred has {p.size} labels but gt has {g.size}")
-        if p.size == 0:
-            raise InputError(f"shape {s}: no labelled elements")
+    for s, (p, g) in enumerate(pairs):
         preds.append(p)
         gts.append(index_in(g, parts, f"gt[{s}]"))
         ws.append(None if areas is None else as_weights(areas[s], g.size, f"areas[{s}]"))

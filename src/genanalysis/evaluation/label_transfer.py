@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from genanalysis.checks import as_labels, part_list, same_length
+from genanalysis.checks import as_labels, label_pairs, part_list
 from genanalysis.errors import InputError
 
 
@@ -65,16 +65,10 @@ def label_transfer_pdc(gt_labels: Sequence[np.ndarray], pred_labels: Sequence[np
     -------
     LabelTransferResult
     """
-    same_length(gt_labels, pred_labels, "gt_labels", "pred_labels")
+    pairs = label_pairs(pred_labels, gt_labels, "pred_labels", "gt_labels", item="target")
     fixed = None if parts is None else part_list(parts)
     gts, preds, per_shape_parts = [], [], []
-    for t, (g, p) in enumerate(zip(gt_labels, pred_labels)):
-        g = as_labels(g, f"gt_labels[{t}]")
-        p = as_labels(p, f"pred_labels[{t}]")
-        if g.shape != p.shape:
-            raise InputError(f"target {t}: pred_labels has {p.size} labels but gt_labels has {g.size}")
-        if g.size == 0:
-            raise InputError(f"target {t}: no labelled points")
+    for p, g in pairs:
         gts.append(g)
         preds.append(p)
         per_shape_parts.append(np.unique(g) if fixed is None else fixed)
