@@ -22,6 +22,7 @@ import os
 import random
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, NamedTuple
 
@@ -214,51 +215,116 @@ def _resume_state(ws: Workspace, cfg: Config) -> tuple[dict[str, Any], Path]:
     raise WorkspaceError(f"no checkpoint loads: {'; '.join(problems)}", ws.checkpoints_dir)
 
 
-def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regularizer: Regularizer | None,
-           info: DistInfo, force: bool = False) -> dict[str, Any]:
-    tc, rc = cfg.train, cfg.regularizer
-    device = resolve_device(cfg.device, info.local_rank)
-    records = select_shapes(ws, split="train")
-    ids = [str(r["id"]) for r in records]
+@dataclass
+class _Run:
+    """What one training process works on: its shapes, the decoder, its codes, the optimisers."""
+
+    ids: list[str]           # every training shape (all processes)
+    local_ids: list[str]     # this process's shapes
+    samples: list[ShapeSamples]
+    decoder: Decoder
+    latents: torch.nn.Parameter
+    opt_net: torch.optim.Optimizer
+    opt_lat: torch.optim.Optimizer
+    gen: torch.Generator     # batch, sample and regulariser draws of this process
+    start: int = 0           # the last step already done
+
+
+def _set_up(ws: Workspace, cfg: Config, info: DistInfo, device: torch.device) -> _Run:
+    """Shapes, a freshly initialised decoder and codes, their optimisers (seeded by train.seed)."""
+    tc = cfg.train
+    ids = [str(r["id"]) for r in select_shapes(ws, split="train")]
     if len(ids) < info.world:
         raise WorkspaceError(f"{len(ids)} training shapes cannot be shared by {info.world} processes", ws.shapes_json)
     local_ids = ids[info.rank::info.world]
     samples = [load_samples(ws.samples(i)) for i in local_ids]
-
     torch.manual_seed(tc.seed)
     decoder = Decoder.from_config(cfg.model).to(device)
     init_gen = torch.Generator().manual_seed(tc.seed)
     all_codes = init_latents(len(ids), cfg.model.latent_size, tc.latent_init_std, init_gen)
     latents = torch.nn.Parameter(all_codes[info.rank::info.world].clone().to(device))
     gen = torch.Generator().manual_seed(tc.seed + 7919 * (info.rank + 1))
-    opt_net = torch.optim.Adam(decoder.parameters(), lr=tc.lr_net)
-    opt_lat = torch.optim.Adam([latents], lr=tc.lr_latent)
+    return _Run(ids, local_ids, samples, decoder, latents, torch.optim.Adam(decoder.parameters(), lr=tc.lr_net),
+                torch.optim.Adam([latents], lr=tc.lr_latent), gen)
 
+
+def _resume(run: _Run, ws: Workspace, cfg: Config, info: DistInfo, device: torch.device) -> None:
+    """Load the newest checkpoint that loads into ``run`` (the same shapes and processes only)."""
+    state, source = _resume_state(ws, cfg)
+    if list(state["train_ids"]) != run.ids:
+        raise WorkspaceError("checkpoint was made with another list of training shapes", source)
+    if state["world_size"] != info.world:
+        raise WorkspaceError(f"checkpoint was made by {state['world_size']} processes, resume with as many "
+                             f"(this run has {info.world})", source)
+    run.decoder.load_state_dict(state["decoder"])
+    with torch.no_grad():
+        run.latents.copy_(state["latents"][info.rank::info.world].to(device))
+    run.opt_net.load_state_dict(state["opt_net"])
+    run.opt_lat.load_state_dict(state["opt_latent"][info.rank])
+    _set_rng_state(run.gen, state["rng"][info.rank])
+    run.start = int(state["step"])
+
+
+def _gradients(run: _Run, model: torch.nn.Module, step: int, batch: int, regularizer: Regularizer | None,
+               cfg: Config, info: DistInfo, device: torch.device) -> tuple[list[float], bool, float]:
+    """One step's losses and gradients (the optimisers are not stepped yet).
+
+    Returns
+    -------
+    ([data, kl, reg, total, squared gradient norm] averaged over the processes, whether the
+    regulariser was computed, the decoder's learning rate)
+    """
+    tc, rc = cfg.train, cfg.regularizer
+    lr_net = learning_rate(tc.lr_net, step, tc.lr_decay_every, tc.lr_decay_factor)
+    lr_lat = learning_rate(tc.lr_latent, step, tc.lr_decay_every, tc.lr_decay_factor)
+    for group in run.opt_net.param_groups:
+        group["lr"] = lr_net
+    for group in run.opt_lat.param_groups:
+        group["lr"] = lr_lat
+    idx = torch.randperm(len(run.local_ids), generator=run.gen)[:batch]
+    pts, sdf = draw_batch(run.samples, idx, tc.samples_per_shape, run.gen)
+    pts, sdf = pts.to(device), sdf.to(device)
+    z = run.latents[idx.to(device)]
+    pred = model(pts, z[:, None, :])
+    l_data = data_loss(pred, sdf, tc.loss, tc.clamp)
+    l_kl = latent_prior(z, tc.latent_prior)
+    total = l_data + tc.kl_weight * l_kl
+    l_reg = torch.zeros((), device=device)
+    reg_step = regularizer is not None and step >= rc.start_step and (step - rc.start_step) % rc.every == 0
+    if reg_step:
+        l_reg = regularizer(run.decoder, run.latents.detach(), run.gen)
+        total = total + rc.weight * l_reg
+    run.opt_net.zero_grad(set_to_none=True)
+    run.opt_lat.zero_grad(set_to_none=True)
+    total.backward()
+    params = [*run.decoder.parameters(), run.latents]
+    grad_sq = sum(p.grad.detach().double().square().sum() for p in params if p.grad is not None)
+    stats = torch.stack([l_data.detach().double(), l_kl.detach().double(), l_reg.detach().double(),
+                         total.detach().double(), torch.as_tensor(grad_sq, device=device).double()])
+    if info.world > 1:
+        dist.all_reduce(stats)
+        stats /= info.world
+    return stats.tolist(), reg_step, lr_net
+
+
+def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regularizer: Regularizer | None,
+           info: DistInfo, force: bool = False) -> StageReport:
+    tc, rc = cfg.train, cfg.regularizer
+    device = resolve_device(cfg.device, info.local_rank)
+    run = _set_up(ws, cfg, info, device)
     log_path = ws.logs_dir / "train.csv"
-    start = 0
     if resume:
-        state, source = _resume_state(ws, cfg)
-        if list(state["train_ids"]) != ids:
-            raise WorkspaceError("checkpoint was made with another list of training shapes", source)
-        if state["world_size"] != info.world:
-            raise WorkspaceError(f"checkpoint was made by {state['world_size']} processes, resume with as many "
-                                 f"(this run has {info.world})", source)
-        decoder.load_state_dict(state["decoder"])
-        with torch.no_grad():
-            latents.copy_(state["latents"][info.rank::info.world].to(device))
-        opt_net.load_state_dict(state["opt_net"])
-        opt_lat.load_state_dict(state["opt_latent"][info.rank])
-        _set_rng_state(gen, state["rng"][info.rank])
-        start = int(state["step"])
+        _resume(run, ws, cfg, info, device)
+    start = run.start
     log_rows: list[dict[str, Any]] = _read_log(log_path, start) if resume else []
 
     if regularizer is None and rc.enabled:
-        regularizer = build_regularizer(cfg, _surface_tensor(samples, local_ids, ws).to(device))
+        regularizer = build_regularizer(cfg, _surface_tensor(run.samples, run.local_ids, ws).to(device))
 
-    model: torch.nn.Module = decoder
+    model: torch.nn.Module = run.decoder
     if info.world > 1:
         model = torch.nn.parallel.DistributedDataParallel(
-            decoder, device_ids=[device.index] if device.type == "cuda" else None)
+            run.decoder, device_ids=[device.index] if device.type == "cuda" else None)
 
     if not resume and training_checkpoints(ws):
         if not force:
@@ -271,43 +337,14 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         ws.write_config(cfg)
         _write_log(log_path, log_rows)
 
-    batch = max(1, min(len(local_ids), math.ceil(tc.shapes_per_batch / info.world)))
-    params = [*decoder.parameters(), latents]
+    batch = max(1, min(len(run.local_ids), math.ceil(tc.shapes_per_batch / info.world)))
     last_path = ws.last_checkpoint if start > 0 else None
     row: dict[str, Any] = log_rows[-1] if log_rows else {}
     t0 = time.perf_counter()
     bar = tqdm(range(start + 1, total_steps + 1), initial=start, total=total_steps, desc="train",
                disable=info.rank != 0, dynamic_ncols=True, mininterval=1.0)
     for step in bar:
-        lr_net = learning_rate(tc.lr_net, step, tc.lr_decay_every, tc.lr_decay_factor)
-        lr_lat = learning_rate(tc.lr_latent, step, tc.lr_decay_every, tc.lr_decay_factor)
-        for group in opt_net.param_groups:
-            group["lr"] = lr_net
-        for group in opt_lat.param_groups:
-            group["lr"] = lr_lat
-        idx = torch.randperm(len(local_ids), generator=gen)[:batch]
-        pts, sdf = draw_batch(samples, idx, tc.samples_per_shape, gen)
-        pts, sdf = pts.to(device), sdf.to(device)
-        z = latents[idx.to(device)]
-        pred = model(pts, z[:, None, :])
-        l_data = data_loss(pred, sdf, tc.loss, tc.clamp)
-        l_kl = latent_prior(z, tc.latent_prior)
-        total = l_data + tc.kl_weight * l_kl
-        l_reg = torch.zeros((), device=device)
-        reg_step = regularizer is not None and step >= rc.start_step and (step - rc.start_step) % rc.every == 0
-        if reg_step:
-            l_reg = regularizer(decoder, latents.detach(), gen)
-            total = total + rc.weight * l_reg
-        opt_net.zero_grad(set_to_none=True)
-        opt_lat.zero_grad(set_to_none=True)
-        total.backward()
-        grad_sq = sum(p.grad.detach().double().square().sum() for p in params if p.grad is not None)
-        stats = torch.stack([l_data.detach().double(), l_kl.detach().double(), l_reg.detach().double(),
-                             total.detach().double(), torch.as_tensor(grad_sq, device=device).double()])
-        if info.world > 1:
-            dist.all_reduce(stats)
-            stats /= info.world
-        stats_list = stats.tolist()
+        stats_list, reg_step, lr_net = _gradients(run, model, step, batch, regularizer, cfg, info, device)
         if not all(math.isfinite(v) for v in stats_list):
             bar.close()
             where = last_path if last_path is not None else ws.checkpoints_dir
@@ -318,8 +355,8 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
             raise TrainingError(f"{what} became non-finite at step {step} (data={stats_list[0]:.4g}, "
                                 f"kl={stats_list[1]:.4g}, reg={stats_list[2]:.4g}); {keep}; lower the learning "
                                 "rates or check the samples", where)
-        opt_net.step()
-        opt_lat.step()
+        run.opt_net.step()
+        run.opt_lat.step()
         # reg is left empty in the log on the steps where the regulariser is not computed
         row = {"step": step, "data": stats_list[0], "kl": stats_list[1], "reg": stats_list[2] if reg_step else None,
                "total": stats_list[3], "lr": lr_net}
@@ -327,8 +364,8 @@ def _train(ws: Workspace, cfg: Config, total_steps: int, resume: bool, regulariz
         if info.rank == 0 and step % max(tc.log_every, 1) == 0:
             bar.set_postfix(data=f"{stats_list[0]:.3e}", kl=f"{stats_list[1]:.3e}")
         if step % tc.checkpoint_every == 0 or step == total_steps:
-            last_path = _checkpoint(ws, cfg, step, ids, info, decoder, latents, opt_net, opt_lat, gen, row,
-                                    export=step == total_steps)
+            last_path = _checkpoint(ws, cfg, step, run.ids, info, run.decoder, run.latents, run.opt_net, run.opt_lat,
+                                    run.gen, row, export=step == total_steps)
             if info.rank == 0:
                 _write_log(log_path, log_rows)
     bar.close()
