@@ -98,3 +98,18 @@ def test_round_trip_fallback_replaces_exactly_the_points_that_do_not_come_back()
     assert not round_trip_fallback(A, B, forward, backward, tol=1.5)["replaced"].any()  # sqrt(2) < 1.5
     with pytest.raises(InputError, match="do not fit"):
         round_trip_fallback(A, B[:3], forward, backward, tol=1.0)
+
+
+def test_lost_points_take_frame_nn_with_weight_zero():
+    from genanalysis.matching.stage import landed_points
+
+    target = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    source = np.array([[0.1, 0, 0], [0.9, 1, 0], [0.0, 0.9, 0]])
+    projected = np.array([[1.0, 0.05, 0], [9.0, 9.0, 9.0], [0.0, 1.0, 0]])  # the second ended far off
+    points, nearest, weight = landed_points(projected, np.array([0.8, 0.9, 0.7]), np.array([True, True, False]),
+                                            source, target)
+    np.testing.assert_allclose(points[0], projected[0])  # a landed point stays where it landed
+    assert nearest[0] == 1 and weight[0] == 0.8
+    np.testing.assert_allclose(points[1], target[3])  # far from every target sample: frame-nn's point
+    np.testing.assert_allclose(points[2], target[2])  # did not reach the level set: frame-nn's point
+    assert nearest.tolist()[1:] == [3, 2] and weight.tolist()[1:] == [0.0, 0.0]

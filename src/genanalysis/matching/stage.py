@@ -88,21 +88,29 @@ def parse_pairs(text: str) -> list[tuple[str, str]]:
     return pairs
 
 
-def landed_weights(target_points: np.ndarray, weight: np.ndarray, target_samples: np.ndarray,
-                   factor: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest target sample of every landed point; weight 0 where it lies far from every sample.
+def landed_points(points: np.ndarray, weight: np.ndarray, landed: np.ndarray, source_samples: np.ndarray,
+                  target_samples: np.ndarray, factor: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stage III's projected points, with the ones that are no correspondence replaced.
 
-    "Far" is more than ``factor`` times the mean nearest-neighbour spacing of the target samples.
+    A point is lost when its projection did not reach the level set (``landed`` False) or
+    ended farther than ``factor`` times the mean nearest-neighbour spacing from every target
+    sample (e.g. on a spurious level set outside the unit ball). A lost point gets weight 0
+    and frame-nn's point: the target sample nearest its source sample in the common frame.
 
     Returns
     -------
-    nearest (n,) int64 and the weights (n,) float64.
+    points (n, 3), nearest target sample (n,) int64, weights (n,) float64.
     """
     tree = cKDTree(target_samples)
-    dist, nearest = tree.query(target_points)
+    dist, nearest = tree.query(points)
     spacing = float(np.mean(tree.query(target_samples, 2)[0][:, 1]))
-    w = np.where(dist <= factor * spacing, weight, 0.0)
-    return nearest.astype(np.int64), w
+    lost = ~np.asarray(landed, bool) | (dist > factor * spacing)
+    points = np.array(points, np.float64)
+    nearest = nearest.astype(np.int64)
+    if lost.any():
+        fallback = tree.query(np.asarray(source_samples, np.float64)[lost])[1]
+        points[lost], nearest[lost] = target_samples[fallback], fallback
+    return points, nearest, np.where(lost, 0.0, weight)
 
 
 def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict, target: dict, cfg: Config,
@@ -111,7 +119,8 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
 
     Raises InputError naming ``path`` when the projection does not reach the target
     level set for at least ``match.min_landed`` of the points (|g| <= ``match.max_residual``) or
-    no point lands on it with weight. Points that do not land get weight 0.
+    no point lands on it with weight. Points that do not land (or land far from every target
+    sample) get weight 0 and frame-nn's point.
     """
 
     rc, mc = cfg.regularizer, cfg.match
@@ -124,12 +133,12 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
     if landed.mean() < mc.min_landed:
         raise InputError(f"projection failed: only {landed.mean():.0%} of the points reach the target level set "
                          f"(|g| <= {mc.max_residual:g}; max |g| = {result.max_residual:.3g}; no overlap)", path)
-    nearest, weight = landed_weights(result.points, np.where(landed, result.weight, 0.0),
-                                     target["points"].astype(np.float64))
+    points, nearest, weight = landed_points(result.points, result.weight, landed, source["points"],
+                                            target["points"].astype(np.float64))
     if float(np.mean(weight)) < mc.min_weight:
         raise InputError(f"no overlap: mean weight {float(np.mean(weight)):.3g} < {mc.min_weight:g}", path)
     return {"source_points": source["points"].astype(np.float32),
-            "target_points": result.points.astype(np.float32), "nearest": nearest,
+            "target_points": points.astype(np.float32), "nearest": nearest,
             "weight": weight.astype(np.float32), "distortion": result.distortion.astype(np.float32),
             "max_residual": np.float64(result.residuals[landed].max()),
             "landed_fraction": np.float64(landed.mean())}
@@ -140,7 +149,7 @@ def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
     and the settings that change a match (not ``neighbours``, which picks the pairs, nor
     ``round_trip_tol``, applied when a match is read)."""
     settings = {k: v for k, v in dataclasses.asdict(cfg.match).items() if k not in ("neighbours", "round_trip_tol")}
-    return provenance.record("match/1", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
+    return provenance.record("match/2", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
                                          "source code": ws.latent(source), "target code": ws.latent(target),
                                          "model": stage_checkpoint(ws)}, settings)
 
