@@ -16,11 +16,10 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from genanalysis.config import Config, preset
+from genanalysis.config import Config, apply_overrides, preset
 from genanalysis.errors import GenAnalysisError
 from genanalysis.evaluation.stage import evaluate_stage
 from genanalysis.evaluation.table import format_table
-from genanalysis.config import apply_overrides
 from genanalysis.pipeline import run_pipeline
 from genanalysis.workspace import Workspace, read_json
 

@@ -49,9 +49,8 @@ import trimesh
 from sklearn.metrics import roc_auc_score
 from tqdm import tqdm
 
-from genanalysis.config import Config, preset
+from genanalysis.config import Config, apply_overrides, preset
 from genanalysis.evaluation.table import format_table
-from genanalysis.config import apply_overrides
 from genanalysis.pipeline import run_pipeline
 from genanalysis.workspace import Workspace, read_json
 

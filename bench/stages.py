@@ -32,14 +32,13 @@ import igl
 import numpy as np
 
 from genanalysis.analysis.stage import analyze_stage, read_analysis
-from genanalysis.config import Config, preset
+from genanalysis.config import Config, apply_overrides, preset
 from genanalysis.evaluation.procedural import procedural_shape
 from genanalysis.evaluation.stage import evaluate_stage
 from genanalysis.matching.stage import match_stage
 from genanalysis.model.fit import fit_stage
 from genanalysis.model.reconstruct import reconstruct_stage
 from genanalysis.model.train import train_stage
-from genanalysis.config import apply_overrides
 from genanalysis.sdf.prepare import prepare_stage
 from genanalysis.segmentation.stage import segment_stage
 from genanalysis.workspace import Workspace

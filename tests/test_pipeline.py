@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from genanalysis.cli import main
-from genanalysis.config import preset
+from genanalysis.config import apply_overrides, preset
 from genanalysis.errors import ConfigError
-from genanalysis.config import apply_overrides
 from genanalysis.pipeline import run_pipeline
 from genanalysis.workspace import Workspace
 
@@ -204,3 +203,14 @@ def test_run_on_a_grown_collection_codes_analyses_and_segments_the_new_shapes(tm
     for i in ids:
         assert ws.latent(i).exists() and ws.analysis(i).exists() and ws.segmentation_input_labels(i).exists(), i
     assert len(json.loads(ws.segmentation_summary.read_text())["ids"]) == 4
+
+
+def test_the_same_command_twice_gives_the_same_figures(tmp_path):
+    cfg = apply_overrides(preset("tiny"), ["train.steps=6", "train.checkpoint_every=6", "analysis.max_components=20",
+                                           "match.max_residual=1.0"])
+    runs = []
+    for name in ("a", "b"):
+        run_pipeline("builtin:chair:3", tmp_path / name, cfg, log=lambda s: None)
+        runs.append(json.loads((tmp_path / name / "metrics.json").read_text()))
+        assert (tmp_path / name / "logs" / "train.csv").read_text() == (tmp_path / "a" / "logs" / "train.csv").read_text()
+    assert runs[0] == runs[1]

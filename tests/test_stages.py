@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 from genanalysis.analysis.stage import analyze_stage, read_analysis
 from genanalysis.model.checkpoint import load_stage_model
 from genanalysis.cli import main
-from genanalysis.config import preset
+from genanalysis.config import apply_overrides, preset
 from genanalysis.errors import ConfigError, WorkspaceError
 from genanalysis.evaluation.procedural import true_matches
 from genanalysis.evaluation.stage import evaluate_stage
@@ -22,7 +22,6 @@ from genanalysis.matching.stage import latent_neighbour_pairs, match_purpose, ma
 from genanalysis.model.fit import fit_stage
 from genanalysis.model.reconstruct import reconstruct_stage
 from genanalysis.model.train import train_stage
-from genanalysis.config import apply_overrides
 from genanalysis.procedural.folder import read_procedural
 from genanalysis.sdf.prepare import prepare_stage
 from genanalysis.segmentation.stage import segment_stage
