@@ -140,7 +140,8 @@ def _figure(view: View, coloring: Coloring | None, title: str | None):
         sm = ScalarMappable(Normalize(bar.vmin, bar.vmax), matplotlib.colormaps[bar.cmap])
         cb = fig.colorbar(sm, cax=cax)
         cb.ax.tick_params(labelsize=0.75 * text)
-        cb.formatter.set_powerlimits((-2, 3))  # long tick labels in scientific form stay inside the picture
+        cb.formatter.set_powerlimits((-3, 4))  # long tick labels in scientific form stay inside the picture
+        cb.ax.yaxis.get_offset_text().set_fontsize(0.75 * text)
         if bar.label:
             cb.set_label(bar.label, fontsize=0.85 * text)
     return fig, ax
