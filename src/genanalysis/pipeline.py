@@ -65,7 +65,6 @@ def _has_labels(ws: Workspace) -> bool:
 def run_pipeline(data: str, workspace: str | Path, cfg: Config, *, log: Callable[[str], None] = print,
                  force: bool = False) -> list[StageResult]:
     """Run every stage on ``data`` into ``workspace`` (see the module docstring)."""
-
     ws = Workspace(workspace)
     results: list[StageResult] = []
 

@@ -17,6 +17,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from genanalysis.errors import WorkspaceError
+from genanalysis.workspace import load_arrays
+
 _digests: dict[tuple[str, int, int], str] = {}
 
 
@@ -52,11 +55,12 @@ def as_array(rec: str) -> np.ndarray:
 
 
 def stored_in_npz(path: str | Path) -> str | None:
-    """The record stored in an .npz (None when it has none or does not load)."""
-    import zipfile
-
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return str(z["provenance"]) if "provenance" in z.files else None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError):
+    """The record stored in an .npz, read with every array so that a damaged file (one that does not
+    load in full) counts as having none; None also when the file is missing or has no record."""
+    if not Path(path).exists():
         return None
+    try:
+        arrays = load_arrays(path, "stage output")
+    except WorkspaceError:
+        return None
+    return str(arrays["provenance"]) if "provenance" in arrays else None

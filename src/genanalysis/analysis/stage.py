@@ -39,7 +39,7 @@ from genanalysis.model.device import resolve_device
 from genanalysis.model.reconstruct import read_latent
 from genanalysis.progress import tqdm
 from genanalysis.stage_report import StageReport
-from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npz, load_arrays, shard_items
 
 
 def shape_seed(shape_id: str, seed: int = 0) -> int:
@@ -82,7 +82,6 @@ def surface_samples(sdf, z: torch.Tensor, mesh: trimesh.Trimesh | None, n: int, 
     -------
     (n, 3) float64 array.
     """
-
     if mesh is None:
         p = marching_cubes_points(sdf, z, n, resolution=resolution, newton_steps=newton_steps, seed=seed)
         return p.detach().cpu().double().numpy()
@@ -140,13 +139,11 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     -------
     StageReport with ``done``, ``skipped`` (ids) and ``failed`` (id -> one-line message).
     """
-
     ws = Workspace(ws)
     todo = shard_items(ws.coded_ids(shape_ids, "analyse"), shard)
     report = StageReport("analyze")
     records = {i: analysis_record(ws, cfg, i) for i in todo}
-    pending = [i for i in todo if force or not is_readable(ws.analysis(i))
-               or provenance.stored_in_npz(ws.analysis(i)) != records[i]]
+    pending = [i for i in todo if force or provenance.stored_in_npz(ws.analysis(i)) != records[i]]
     report.skipped = [i for i in todo if i not in pending]
     if not pending:
         return report

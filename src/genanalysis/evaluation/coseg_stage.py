@@ -26,7 +26,6 @@ from genanalysis.workspace import Workspace, load_arrays
 
 def collect_labels(ws: Workspace) -> tuple[dict[str, tuple[list, list]], dict[str, str], str]:
     """Category -> (predicted, true) label arrays of the shapes with both; failures; the element kind."""
-
     by_cat: dict[str, tuple[list, list]] = {}
     failed: dict[str, str] = {}
     kinds = set()

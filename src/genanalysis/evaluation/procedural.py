@@ -62,7 +62,6 @@ def true_matches(source_shape, source_record: dict, target_shape, target_record:
     -------
     (n, 3) float64, NaN rows where the sample's part is absent on the target.
     """
-
     c_s, s_s = _frame(source_record)
     c_t, s_t = _frame(target_record)
     x = np.asarray(points, np.float64) / s_s + c_s
@@ -74,7 +73,6 @@ def true_matches(source_shape, source_record: dict, target_shape, target_record:
 
 def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``procedural-gt`` of every match in the workspace, plus co-seg mIoU of the exported face labels."""
-
     records = ws.records_by_id()
     shapes: dict[str, Any] = {}
     samples: dict[str, np.ndarray] = {}  # analysis samples of each target, for frame-nn

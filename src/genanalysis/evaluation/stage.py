@@ -20,7 +20,7 @@ from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_p
 from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol, coseg_vote_protocol
 from genanalysis.evaluation.procedural import procedural_gt_protocol
 from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_protocol, region_protocol
-from genanalysis.io.mesh import MESH_SUFFIXES, read_triangles
+from genanalysis.io.mesh import MESH_SUFFIXES, SCENE_SUFFIXES, read_triangles
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import to_frame
 from genanalysis.stage_report import StageReport
@@ -38,13 +38,14 @@ def ground_truth_points(ws: Workspace, record: dict[str, Any], gt: str | Path | 
     shape_id = str(record["id"])
     mesh_path = None
     if gt is not None:
-        hits = [Path(gt) / f"{shape_id}{s}" for s in MESH_SUFFIXES if (Path(gt) / f"{shape_id}{s}").exists()]
+        hits = [Path(gt) / f"{shape_id}{s}" for s in MESH_SUFFIXES + SCENE_SUFFIXES
+                if (Path(gt) / f"{shape_id}{s}").exists()]
         if not hits:
             raise InputError(f"no ground-truth mesh for shape {shape_id!r} ({shape_id}.off/.obj/.ply/...)", gt)
         mesh_path = hits[0]
     elif record.get("kind") == "mesh":
         source = Path(record.get("source_path") or record.get("source") or "")
-        if source.suffix.lower() in MESH_SUFFIXES and source.is_file():
+        if source.suffix.lower() in MESH_SUFFIXES + SCENE_SUFFIXES and source.is_file():
             mesh_path = source
     if mesh_path is not None:
         v, f = read_triangles(mesh_path)

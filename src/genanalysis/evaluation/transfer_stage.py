@@ -48,7 +48,6 @@ from genanalysis.workspace import Workspace
 
 def _inputs(ws: Workspace, want) -> tuple[dict[str, dict], dict[str, Any], dict[str, str]]:
     """Records, input shapes (normalised frame) of the analysed shapes passing ``want(shape)``, failures."""
-
     records = ws.records_by_id()
     shapes, failed = {}, {}
     for i, rec in tqdm(list(records.items()), desc="inputs"):
@@ -73,7 +72,6 @@ def _by_category(records: dict, ids) -> dict[str, list[str]]:
 
 def _pick_sources(cfg: Config, labels: dict[str, np.ndarray]) -> list[str]:
     """Given sources of this category, else a greedy part cover of at most num_sources, leaving a target."""
-
     given = [i for i in parse_ids(cfg.transfer.sources) if i in labels]
     if given:
         return given
@@ -101,7 +99,6 @@ def _frame_vote(cfg: Config, src_pts: list[np.ndarray], src_labels: list[np.ndar
 
 def _element_points(shape) -> np.ndarray:
     """Input points, or face centroids for meshes (the elements labels are on)."""
-
     if is_mesh(shape):
         return shape.points[np.asarray(shape.faces, np.int64)].mean(axis=1)
     return np.asarray(shape.points, np.float64)
@@ -109,7 +106,6 @@ def _element_points(shape) -> np.ndarray:
 
 def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``label-transfer-pdc`` on the workspace's labelled, analysed shapes (see the module docstring)."""
-
     def labelled(shape):
         return shape.labels is not None and np.any(np.asarray(shape.labels) >= 0)
 
@@ -172,7 +168,6 @@ def _keypoints_of(entry: dict, path: Any) -> dict[int, np.ndarray]:
 
 def pck_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``pck-keypointnet`` of keypoints carried between the workspace's annotated shapes."""
-
     anns = _annotations(gt)
     records, shapes, failed = _inputs(ws, lambda s: True)
 
@@ -242,7 +237,6 @@ def pck_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
 
 def region_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``region-transfer-bsrc`` over every ordered pair of analysed objects of each category."""
-
     records, shapes, failed = _inputs(ws, lambda s: "regions" in s.extra)
     tc = cfg.transfer
     per_category, per_pair, rows = {}, {}, []

@@ -18,6 +18,8 @@ from genanalysis.io.shape import Shape
 
 #: file suffixes :func:`read_mesh` reads.
 MESH_SUFFIXES = (".obj", ".off", ".stl", ".ply")
+#: scene formats :func:`read_triangles` also reads (flattened to one mesh by trimesh), e.g. ground truth.
+SCENE_SUFFIXES = (".glb", ".gltf")
 
 
 def read_mesh(path: str | Path, shape_id: str | None = None) -> Shape:
@@ -56,9 +58,10 @@ def read_mesh(path: str | Path, shape_id: str | None = None) -> Shape:
 
 
 def read_triangles(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (n, 3) float64 and faces (m, 3) int64 of a triangle-mesh file (:func:`read_mesh`);
-    InputError naming the file when it holds no faces."""
-    shape = read_mesh(path)
+    """Vertices (n, 3) float64 and faces (m, 3) int64 of a triangle-mesh file (:func:`read_mesh`,
+    or a :data:`SCENE_SUFFIXES` scene); InputError naming the file when it holds no faces."""
+    path = require_file(path, "mesh file")
+    shape = _read_trimesh(path, path.stem) if path.suffix.lower() in SCENE_SUFFIXES else read_mesh(path)
     if shape.faces is None or len(shape.faces) == 0:
         raise InputError("holds no triangles", path)
     return np.asarray(shape.points, np.float64), np.asarray(shape.faces, np.int64)

@@ -131,7 +131,6 @@ def write_shape_ply(path: str | Path, shape: Shape, labels: np.ndarray | None = 
 
 def write_npz(path: str | Path, **arrays: np.ndarray) -> None:
     """Save named arrays as one uncompressed ``.npz``, atomically (no half-written file on failure)."""
-
     clean = {}
     for name, arr in arrays.items():
         a = np.asarray(arr)

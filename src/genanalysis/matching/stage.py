@@ -35,7 +35,7 @@ from genanalysis.model.device import resolve_device
 from genanalysis.model.reconstruct import read_latent
 from genanalysis.progress import tqdm
 from genanalysis.stage_report import StageReport
-from genanalysis.workspace import Workspace, atomic_save_npz, is_readable, load_arrays, shard_items
+from genanalysis.workspace import Workspace, atomic_save_npz, load_arrays, shard_items
 
 
 def latent_neighbour_pairs(ids: list[str], codes: np.ndarray, neighbours: int,
@@ -122,7 +122,6 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
     no point lands on it with weight. Points that do not land (or land far from every target
     sample) get weight 0 and frame-nn's point.
     """
-
     rc, mc = cfg.regularizer, cfg.match
     result = match_shapes(sdf, z_source, z_target, source["points"].astype(np.float64), num_steps=mc.num_steps,
                           k=cfg.analysis.k, mu_r=rc.mu_r, mu_s=rc.mu_s, model=rc.model, penalty=rc.penalty,
@@ -156,8 +155,7 @@ def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
 
 def _stale(ws: Workspace, cfg: Config, source: str, target: str) -> bool:
     """No readable match file yet, or one made from other inputs or settings."""
-    path = ws.match(source, target)
-    return not is_readable(path) or provenance.stored_in_npz(path) != match_record(ws, cfg, source, target)
+    return provenance.stored_in_npz(ws.match(source, target)) != match_record(ws, cfg, source, target)
 
 
 def _stored_residual(path: Path) -> float | None:
@@ -230,7 +228,6 @@ def read_correspondence(ws: Workspace, source: str, target: str, round_trip_tol:
     """
     forward = read_match(ws, source, target)
     if round_trip_tol is not None and ws.match(target, source).exists():
-
         path = ws.match(source, target)
         try:
             return round_trip_fallback(read_analysis(ws, source)["points"], read_analysis(ws, target)["points"],
@@ -259,7 +256,6 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
     ``pairs`` (all pairs considered) and ``max_residual`` (largest max |g| over every pair with a
     match file, computed now or before; None when there is none).
     """
-
     ws = Workspace(ws)
     records = ws.records_by_id()
     analysed = [i for i in records if ws.analysis(i).exists()]

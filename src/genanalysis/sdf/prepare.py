@@ -211,7 +211,6 @@ def resolve_data(data: str, ws: Workspace, cfg: Config, force: bool = False) -> 
         raise InputError(f"count in {data!r} must be positive")
     folder = ws.builtin_data(family)
     if force or not _same_procedural(folder, family, count, cfg.data.seed):
-
         make_shapes(family, count, cfg.data.seed, folder, progress=False)
     return folder
 
@@ -312,7 +311,6 @@ def prepare_stage(data: str, workspace: str | Path, cfg: Config, shard: tuple[in
         ``checked`` (ids of other shards), ``repaired`` (id -> what the repair changed, for the
         shapes sampled now; also printed), ``workspace``.
     """
-
     ws = Workspace(workspace)
     if test_count is not None:
         cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, test_count=int(test_count)))

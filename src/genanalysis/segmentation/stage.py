@@ -40,7 +40,6 @@ from genanalysis.workspace import (Workspace, atomic_save_npy, atomic_write_json
 
 def record_entry(record: dict[str, Any]):
     """The :class:`~genanalysis.io.Entry` of a shapes.json record (to re-read the input shape)."""
-
     return Entry(id=str(record["id"]), path=str(record.get("source_path") or record["source"]),
                  category=record.get("category"), split=record.get("official_split"),
                  format=str(record["format"]), files=dict(record.get("files") or {}), key=record.get("key"))
@@ -48,7 +47,6 @@ def record_entry(record: dict[str, Any]):
 
 def read_input_shape(record: dict[str, Any]):
     """The input shape of a record, with its points in the normalised frame ``(x - center) * scale``."""
-
     shape = load(record_entry(record))
     shape.points = to_frame(record, shape.points)
     return shape
@@ -61,7 +59,6 @@ def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray, ma
     mesh is filled along its adjacency and a graph cut of weight ``smoothness`` moves the
     boundaries onto concave creases (``surface_face_labels``); ``"centroid"``, the sample
     nearest each face's centroid. Point clouds: the nearest sample."""
-
     if shape.faces is not None and len(shape.faces):
         faces = np.asarray(shape.faces, np.int64)
         if mapping == "surface":
@@ -72,7 +69,6 @@ def input_labels(shape, sample_points: np.ndarray, sample_labels: np.ndarray, ma
 
 def shape_distance(analysis: dict[str, np.ndarray], tangent_cue: bool) -> np.ndarray:
     """D of the analysis, or the No-TanAnal normal-angle distance when ``tangent_cue`` is False."""
-
     if tangent_cue:
         return np.asarray(analysis["D"], np.float64)
     return np.asarray(normal_angle_distance(analysis["points"], analysis["normals"], analysis["neighbors"]),
@@ -123,7 +119,6 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     ------
     ConfigError when ``num_parts`` exceeds what the collection allows (nothing is written).
     """
-
     ws = Workspace(ws)
     sc = cfg.validate().segment  # a config changed in code is checked like one read from a file
     num_parts = sc.num_parts if num_parts is None else num_parts

@@ -120,7 +120,6 @@ def carried(ws: Workspace, source: str, target: str, source_analysis: dict | Non
 
     ``round_trip_tol``: ``match.round_trip_tol`` (:func:`~genanalysis.matching.stage.read_correspondence`).
     """
-
     if source == target:
         a = source_analysis if source_analysis is not None else _analysis(ws, source)
         pts = np.asarray(a["points"], np.float64)
@@ -151,7 +150,6 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
     -------
     (labels per input face or point (E,) int64, sources used). Raises WorkspaceError when none is usable.
     """
-
     pts, labs, wts, used, problems = [], [], [], [], []
     for source, lab in sample_labels.items():
         if (source, target) in failed_pairs:
@@ -178,7 +176,6 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
 
 def source_sample_labels(ws: Workspace, source: str, shape, labels: np.ndarray) -> np.ndarray:
     """Labels of a source's analysis samples from labels of its input faces (meshes) or points."""
-
     on, _ = element_count(shape)
     samples = np.asarray(_analysis(ws, source)["points"], np.float64)
     return np.asarray(values_at_samples(shape.points, shape.faces, labels, samples, on), np.int64)
@@ -211,7 +208,6 @@ def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list
     StageReport with ``done`` (target ids), ``failed`` (id -> one-line message), ``details`` ``sources``, ``out`` (folder).
     Every source label file is checked before anything is written.
     """
-
     ws = Workspace(ws)
     _check_settings(cfg)
     sources = parse_ids(sources)
@@ -287,7 +283,6 @@ def read_keypoint_file(path: str | Path, source_id: str, record: dict[str, Any] 
 
 def carry_keypoints_to(ws: Workspace, source: str, target: str, keypoints_norm: np.ndarray):
     """Keypoints given in the source's normalised frame, carried onto ``target`` (normalised frame)."""
-
     c = carried(ws, source, target)
     samples = _source_samples(ws, source, len(c.points))
     return carry_keypoints(keypoints_norm, samples, c.points, c.weight)
@@ -301,7 +296,6 @@ def transfer_keypoints(ws: Workspace | str | Path, cfg: Config, source: str, key
     frame, ``nearest`` the index of the nearest target input point (vertex), ``confidence``
     the match weight of the carried samples. Returns a StageReport: ``done`` (target ids), ``failed``, ``details`` ``out``.
     """
-
     ws = Workspace(ws)
     records = shape_records(ws, [source])
     kps = read_keypoint_file(keypoints_file, source, records[source])
@@ -381,7 +375,6 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
     colours: averaged and rounded). Written to WS/transfer/attributes/<name>/<id>.npy
     (``name``: the file's stem). Returns a StageReport: ``done`` (target ids), ``failed``, ``details`` ``out``, ``on``.
     """
-
     ws = Workspace(ws)
     _check_settings(cfg)
     values_file = Path(values_file)
