@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from genanalysis.errors import InputError
 from genanalysis.io.mesh import read_mesh
 from genanalysis.io.shape import Shape
-from genanalysis.io.writers import PALETTE, UNLABELLED, label_colors, read_npz, write_npz, write_ply, write_shape_ply
+from genanalysis.io.writers import PALETTE, UNLABELLED, label_colors, write_ply, write_shape_ply
 
 RNG = np.random.default_rng(0)
 P = RNG.normal(size=(6, 3))
@@ -62,21 +61,3 @@ def test_ply_bad_arguments_write_nothing(tmp_path):
     with pytest.raises(ValueError, match="needs faces"):
         write_ply(tmp_path / "bad.ply", P, labels=np.arange(6), label_on="face")
     assert list(tmp_path.iterdir()) == []
-
-
-def test_npz_round_trip_and_atomic(tmp_path):
-    write_npz(tmp_path / "a.npz", points=P.astype(np.float32), ids=np.arange(3))
-    back = read_npz(tmp_path / "a.npz")
-    np.testing.assert_array_equal(back["points"], P.astype(np.float32))
-    assert back["points"].dtype == np.float32 and back["ids"].tolist() == [0, 1, 2]
-    with pytest.raises(ValueError, match="object"):
-        write_npz(tmp_path / "b.npz", bad=np.array([{"a": 1}], dtype=object))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz"]
-
-
-def test_read_npz_errors(tmp_path):
-    with pytest.raises(InputError, match="NPZ file not found"):
-        read_npz(tmp_path / "none.npz")
-    (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(InputError, match=r"junk\.npz: cannot read NPZ"):
-        read_npz(tmp_path / "junk.npz")

@@ -7,9 +7,8 @@ from typing import Literal
 
 import numpy as np
 
-from genanalysis.errors import InputError
 from genanalysis.io.shape import Shape
-from genanalysis.workspace import atomic_path, atomic_save_npz
+from genanalysis.workspace import atomic_path
 
 #: The part palette of every PLY and picture (matplotlib's tab10, then tab20's light tones);
 #: label ``l >= 0`` gets ``PALETTE[l % len(PALETTE)]`` (``genanalysis.viz.colors`` uses it too).
@@ -127,26 +126,3 @@ def write_shape_ply(path: str | Path, shape: Shape, labels: np.ndarray | None = 
         label_on = "face"
     write_ply(path, shape.points, shape.faces, normals=shape.normals, labels=labels, label_on=label_on,
               binary=binary)
-
-
-def write_npz(path: str | Path, **arrays: np.ndarray) -> None:
-    """Save named arrays as one uncompressed ``.npz``, atomically (no half-written file on failure)."""
-    clean = {}
-    for name, arr in arrays.items():
-        a = np.asarray(arr)
-        if a.dtype == object:
-            raise ValueError(f"array {name!r} has dtype object; only numeric/string arrays are saved")
-        clean[name] = a
-    atomic_save_npz(path, **clean)
-
-
-def read_npz(path: str | Path) -> dict[str, np.ndarray]:
-    """All arrays of an ``.npz`` (no pickles); InputError if missing or unreadable."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("NPZ file not found", path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError) as err:
-        raise InputError(f"cannot read NPZ file: {' '.join(str(err).split())[:120]}", path) from None
