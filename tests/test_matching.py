@@ -82,7 +82,7 @@ def test_bad_codes(family, source):
 
 
 def test_round_trip_fallback_replaces_exactly_the_points_that_do_not_come_back():
-    from genanalysis.matching.stage import round_trip_fallback
+    from genanalysis.matching.consistency import round_trip_fallback
 
     A = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     B = A + 0.01  # frame-nn of A[i] is B[i]
@@ -96,7 +96,7 @@ def test_round_trip_fallback_replaces_exactly_the_points_that_do_not_come_back()
     np.testing.assert_array_equal(out["nearest"], [0, 1, 2, 3])
     np.testing.assert_array_equal(out["weight"], forward["weight"])
     assert not round_trip_fallback(A, B, forward, backward, tol=1.5)["replaced"].any()  # sqrt(2) < 1.5
-    with pytest.raises(InputError, match="do not fit"):
+    with pytest.raises(InputError, match="does not fit"):
         round_trip_fallback(A, B[:3], forward, backward, tol=1.0)
 
 

@@ -8,13 +8,14 @@ import shutil
 import numpy as np
 import pytest
 import torch
+import igl
 import trimesh
 from scipy.spatial import cKDTree
 
 from genanalysis.analysis.stage import analyze_stage, read_analysis
 from genanalysis.model.checkpoint import load_stage_model
 from genanalysis.cli import main
-from genanalysis.config import apply_overrides, preset
+from genanalysis.config import Config, MatchConfig, apply_overrides, preset
 from genanalysis.errors import ConfigError, WorkspaceError
 from genanalysis.evaluation.procedural import true_matches
 from genanalysis.evaluation.stage import evaluate_stage
@@ -367,7 +368,8 @@ def test_procedural_gt_scores_frame_nn_beside_ours(ws, tmp_path):
         else:
             data["target_points"] = data["target_points"] + 10.0
         np.savez(cws.match(src, tgt), **data)
-    entry = evaluate_stage(cws, _cfg(), protocol="procedural-gt")
+    # the protocol scores the matches as read: here Stage III's points as they are
+    entry = evaluate_stage(cws, apply_overrides(_cfg(), ["match.correspondence=paper"]), protocol="procedural-gt")
     same, far = entry["per_pair"][f"{a}:{b}"], entry["per_pair"][f"{c}:{d}"]
     assert same["mean_error"] == pytest.approx(same["frame_nn_error"], rel=1e-12)
     assert f"{a}:{b}" not in entry["worse_than_frame_nn"] and f"{c}:{d}" in entry["worse_than_frame_nn"]
@@ -382,10 +384,10 @@ def test_round_trip_tol_swaps_in_frame_nn_where_the_match_back_misses(ws):
 
     names = {p.stem for p in ws.matches_dir.glob("*.npz")}
     a, b = next(n.split("__") for n in sorted(names) if "__".join(n.split("__")[::-1]) in names)
-    plain, raw = read_correspondence(ws, a, b), read_match(ws, a, b)
+    plain, raw = read_correspondence(ws, a, b, MatchConfig(correspondence="paper")), read_match(ws, a, b)
     np.testing.assert_array_equal(plain["nearest"], raw["nearest"])
     assert not plain["replaced"].any()
-    swapped = read_correspondence(ws, a, b, round_trip_tol=0.0)
+    swapped = read_correspondence(ws, a, b, MatchConfig(correspondence="round-trip", round_trip_tol=0.0))
     samples_a, samples_b = read_analysis(ws, a)["points"], read_analysis(ws, b)["points"]
     back = read_match(ws, b, a)["nearest"][raw["nearest"]]
     np.testing.assert_array_equal(swapped["replaced"], back != np.arange(len(samples_a)))
@@ -393,9 +395,34 @@ def test_round_trip_tol_swaps_in_frame_nn_where_the_match_back_misses(ws):
     np.testing.assert_array_equal(swapped["nearest"][swapped["replaced"]], frame[swapped["replaced"]])
     np.testing.assert_array_equal(swapped["nearest"][~swapped["replaced"]], raw["nearest"][~swapped["replaced"]])
     # the protocol and Stage IV read matches through it
-    cfg = apply_overrides(_cfg(), ["match.round_trip_tol=0.0"])
+    cfg = apply_overrides(_cfg(), ["match.correspondence=round-trip", "match.round_trip_tol=0.0"])
     entry = evaluate_stage(ws, cfg, protocol="procedural-gt")
     assert np.isfinite(entry["mean_error"])
+
+
+def test_consistent_correspondences_lie_on_the_reconstruction_with_the_frame_confidence(ws):
+    from genanalysis.io.mesh import read_triangles
+    from genanalysis.matching.stage import read_correspondence
+
+    names = {p.stem for p in ws.matches_dir.glob("*.npz")}
+    a, b = next(n.split("__") for n in sorted(names) if "__".join(n.split("__")[::-1]) in names)
+    mc = MatchConfig(correspondence="consistent", smoothing_passes=1)
+    out = read_correspondence(ws, a, b, mc)
+    V, F = read_triangles(ws.reconstruction(b))
+    samples_a = np.asarray(read_analysis(ws, a)["points"], np.float64)
+    sq, _, closest = igl.point_mesh_squared_distance(out["target_points"], V, F)
+    assert np.sqrt(sq).max() < 1e-6  # on the target's reconstruction
+    samples_b = np.asarray(read_analysis(ws, b)["points"], np.float64)
+    tree = cKDTree(samples_b)
+    sq_a, _, on_b = igl.point_mesh_squared_distance(samples_a, V, F)
+    # confidence: 1/2 at confidence_distance from the target surface (the nearest target sample
+    # where the closest surface point is off the sampled surface)
+    near = tree.query(on_b)[0] <= 3 * np.mean(tree.query(samples_b, 2)[0][:, 1])
+    d = np.where(near, np.sqrt(sq_a), tree.query(samples_a)[0])
+    np.testing.assert_allclose(out["weight"], 2.0 ** -((d / mc.confidence_distance) ** 2), atol=1e-6)
+    np.testing.assert_array_equal(out["nearest"], cKDTree(samples_b).query(out["target_points"])[1])
+    # the default config reads matches this way, everywhere
+    assert Config().match.correspondence == "consistent"
 
 
 def test_damaged_outputs_are_named_and_redone(ws, tmp_path):

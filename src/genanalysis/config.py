@@ -249,11 +249,23 @@ class MatchConfig:
     """A pair where a smaller fraction of the points reaches the target is skipped."""
     min_weight: float = 1e-3
     """A pair whose mean weight is below this has no overlap (skipped)."""
-    round_trip_tol: float | None = None
-    """None: Stage III's correspondences as the paper makes them. A distance (normalised frame, e.g.
-    0.1): where the match back (target -> source) exists, a source sample whose round trip lands
-    farther than this from where it started takes the nearest target sample in the common frame
-    (frame-nn) instead; used by Stage IV, transfer and procedural-gt (README)."""
+    correspondence: Literal["paper", "round-trip", "consistent"] = "consistent"
+    """How Stage IV, transfer and evaluation read a match (README, matching/consistency.py):
+    "paper": Stage III's points and distortion weights as the paper makes them; "round-trip":
+    where the match back exists, a source sample whose round trip source -> target -> source ends
+    farther than ``round_trip_tol`` from it takes frame-nn's point (the nearest target sample in
+    the common frame); "consistent": the same check (the closest target surface point instead),
+    then the displacement field smoothed over the source and re-projected onto the target, and
+    each point's confidence from its distance to the target in the common frame."""
+    round_trip_tol: float = 0.1
+    """"round-trip" / "consistent": largest round-trip miss kept (normalised frame)."""
+    smoothing_neighbours: int = 20
+    """"consistent": source samples whose median displacement moves each sample."""
+    smoothing_passes: int = 2
+    """"consistent": smoothing passes (0: none)."""
+    confidence_distance: float = 0.1
+    """"consistent": distance from the source sample to the target surface (normalised frame) at
+    which a correspondence's confidence is 0.5."""
 
 
 @dataclass
@@ -286,6 +298,11 @@ class SegmentConfig:
     input_mapping: Literal["surface", "centroid"] = "surface"
     """Sample labels -> input mesh faces: "surface" (samples vote on the face they lie on, the rest
     filled along the mesh, stopping at creases) or "centroid" (sample nearest each face centroid)."""
+    correspondence: Literal["paper", "round-trip", "consistent"] = "paper"
+    """How Stage IV reads the matches (``match.correspondence`` says how transfer and evaluation
+    read them): Stage III's own by default, since the consistent reading leaves Stage IV's
+    ladder within 1.2 points at the true K but lost 12 points at automatic K on built-in tables
+    (README)."""
     input_smoothness: float = 3.0
     """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
     mesh's concave creases (0: no graph cut)."""
@@ -354,7 +371,7 @@ class Config:
         base = preset(name) if name in PRESETS else None
         if base is None:
             raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})", source)
-        return _merge(base, data, source, "")
+        return _merge(base, _upgrade(data), source, "")
 
     def validate(self) -> "Config":
         _check_positive(self)
@@ -419,10 +436,25 @@ _MAY_BE_ZERO = {"data.test_count", "regularizer.start_step", "train.kl_weight", 
                 "regularizer.weight", "regularizer.newton_steps", "analysis.fit_penalty", "match.num_steps",
                 "match.min_landed", "match.min_weight", "segment.cross_weight", "segment.input_smoothness",
                 "reconstruct.min_component_fraction", "data.max_ambiguous", "regularizer.mu_r", "regularizer.mu_s",
-                "match.round_trip_tol"}
+                "match.round_trip_tol", "match.smoothing_passes"}
 #: Fields that are fractions: at most 1.
 _FRACTIONS = {"match.min_landed", "match.min_weight", "reconstruct.min_component_fraction", "data.max_ambiguous",
               "train.lr_decay_factor"}
+
+
+def _upgrade(data: dict[str, Any]) -> dict[str, Any]:
+    """A config written before ``match.correspondence``: ``round_trip_tol`` null meant "paper",
+    a number meant "round-trip"."""
+    match = data.get("match")
+    if not isinstance(match, dict) or "correspondence" in match or "round_trip_tol" not in match:
+        return data
+    match = dict(match)
+    if match["round_trip_tol"] is None:
+        del match["round_trip_tol"]
+        match["correspondence"] = "paper"
+    else:
+        match["correspondence"] = "round-trip"
+    return data | {"match": match}
 
 
 def _check_positive(cfg: Config) -> None:
@@ -449,8 +481,6 @@ def _check_positive(cfg: Config) -> None:
     if cfg.segment.min_parts > cfg.segment.max_parts:
         raise ConfigError(f"'segment.min_parts' ({cfg.segment.min_parts}) exceeds 'segment.max_parts' "
                           f"({cfg.segment.max_parts})")
-    if cfg.match.round_trip_tol is not None and not cfg.match.round_trip_tol >= 0:
-        raise ConfigError(f"'match.round_trip_tol' must be >= 0 or null, got {cfg.match.round_trip_tol!r}")
     if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:
         raise ConfigError(f"'segment.embedding_columns' must be >= 1 or null, got {cfg.segment.embedding_columns!r}")
     if cfg.segment.min_parts < 2:

@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import KMeans
 
 from genanalysis.analysis.stage import read_analysis
-from genanalysis.config import Config
+from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import InputError
 from genanalysis.evaluation.coseg import category_mean, coseg_vote
 from genanalysis.matching.stage import match_purpose, read_correspondence
@@ -36,7 +36,7 @@ from genanalysis.segmentation.affinity import Correspondence
 from genanalysis.segmentation.cosegment import cosegment
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.stage import (cosegment_options, input_labels, read_input_shape, shape_distance,
-                                           stored_oversegments)
+                                           stage4_matches, stored_oversegments)
 from genanalysis.workspace import Workspace, load_arrays, read_json
 
 
@@ -211,7 +211,7 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
                                                  col.truth[b]) for a, b in col.pairs},
         "frame-nn": {(a, b): frame_nn_correspondence(analyses[a]["points"], analyses[b]["points"])
                      for a, b in col.pairs},
-        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b], cfg.match.round_trip_tol) for a, b in col.pairs},
+        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b], stage4_matches(cfg)) for a, b in col.pairs},
     }
     for name, corr in matches.items():
         labels, used = col.stage4(corr, K)
@@ -228,6 +228,6 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
     return rows
 
 
-def _stage3(ws: Workspace, a: str, b: str, round_trip_tol: float | None = None) -> Correspondence:
-    mt = read_correspondence(ws, a, b, round_trip_tol)
+def _stage3(ws: Workspace, a: str, b: str, match: MatchConfig | None = None) -> Correspondence:
+    mt = read_correspondence(ws, a, b, match)
     return Correspondence(np.asarray(mt["nearest"], np.int64), np.asarray(mt["weight"], np.float64))

@@ -89,7 +89,7 @@ def procedural_gt_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[s
     per_pair, results, baselines, failed = {}, [], [], {}
     for a, b in tqdm(pairs, desc="procedural-gt", disable=not pairs):
         try:
-            mt = read_correspondence(ws, a, b, cfg.match.round_trip_tol)
+            mt = read_correspondence(ws, a, b, cfg.match)
             true = true_matches(shape(a), records[a], shape(b), records[b], mt["source_points"])
             c_t, s_t = _frame(records[b])
             target = (np.asarray(shape(b).vertices, np.float64) - c_t) * s_t

@@ -256,7 +256,7 @@ def region_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any
                 failed[f"{a}:{b}"] = f"{records[a].get('source_path')}: regions {names[a]} differ from {names[b]}"
                 continue
             try:
-                c = carried(ws, a, b, round_trip_tol=cfg.match.round_trip_tol)
+                c = carried(ws, a, b, match=cfg.match)
                 samples = np.asarray(read_analysis(ws, a)["points"], np.float64)
                 src = values_at_samples(shapes[a].points, None, shapes[a].extra["regions"], samples, "points")
                 pred = transfer_regions_by_points(src, c.points, shapes[b].points, c.weight, tc.k, tc.tau)

@@ -17,9 +17,11 @@ carried point gets the index of the nearest target analysis sample. Written to
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 from typing import Any
 
+import igl
 import numpy as np
 import scipy.sparse.csgraph
 import torch
@@ -27,8 +29,10 @@ from scipy.spatial import cKDTree
 
 from genanalysis import provenance
 from genanalysis.analysis.stage import read_analysis
-from genanalysis.config import Config
+from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
+from genanalysis.io.mesh import read_triangles
+from genanalysis.matching.consistency import consistent_correspondence, round_trip_fallback
 from genanalysis.matching.propagate import match_shapes
 from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
 from genanalysis.model.device import resolve_device
@@ -143,11 +147,15 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
             "landed_fraction": np.float64(landed.mean())}
 
 
+READ_TIME_SETTINGS = ("neighbours", "correspondence", "round_trip_tol", "smoothing_neighbours", "smoothing_passes",
+                      "confidence_distance")
+"""``match.*`` settings that do not change a match file: which pairs, and how a match is read."""
+
+
 def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
     """What WS/matches/<source>__<target>.npz is made from: both analyses and codes, the decoder
-    and the settings that change a match (not ``neighbours``, which picks the pairs, nor
-    ``round_trip_tol``, applied when a match is read)."""
-    settings = {k: v for k, v in dataclasses.asdict(cfg.match).items() if k not in ("neighbours", "round_trip_tol")}
+    and the settings that change a match (not :data:`READ_TIME_SETTINGS`)."""
+    settings = {k: v for k, v in dataclasses.asdict(cfg.match).items() if k not in READ_TIME_SETTINGS}
     return provenance.record("match/2", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
                                          "source code": ws.latent(source), "target code": ws.latent(target),
                                          "model": stage_checkpoint(ws)}, settings)
@@ -180,65 +188,50 @@ def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]
     return load_arrays(path, "match")
 
 
-def round_trip_fallback(source_samples: np.ndarray, target_samples: np.ndarray, forward: dict[str, np.ndarray],
-                        backward: dict[str, np.ndarray], tol: float) -> dict[str, np.ndarray]:
-    """Source samples whose round trip a -> b -> a misses take frame-nn's point (``match.round_trip_tol``).
-
-    A departure from the paper: the round trip of source sample i is the source sample that the
-    backward match assigns to i's forward nearest target sample; where it lands farther than
-    ``tol`` (normalised frame) from i, the forward match is replaced by the nearest target
-    sample in the common frame. Such points keep their weight.
-
-    Parameters
-    ----------
-    source_samples : (n_a, 3), target_samples : (n_b, 3) analysis samples, normalised frames.
-    forward, backward : match arrays a -> b and b -> a (``nearest``; forward also
-        ``source_points``, ``target_points``, ``weight``).
-    tol : float >= 0.
-
-    Returns
-    -------
-    dict with ``source_points`` (n_a, 3), ``target_points`` (n_a, 3), ``nearest`` (n_a,) int64,
-    ``weight`` (n_a,) and ``replaced`` (n_a,) bool.
-    """
-    A = np.asarray(source_samples, np.float64)
-    B = np.asarray(target_samples, np.float64)
-    f = np.asarray(forward["nearest"], np.int64)
-    g = np.asarray(backward["nearest"], np.int64)
-    if f.shape != (len(A),) or g.shape != (len(B),) or (f.size and f.max() >= len(B)) or (g.size and g.max() >= len(A)):
-        raise InputError(f"matches do not fit the samples ({f.shape} / {g.shape} for {len(A)} / {len(B)} samples)")
-    replaced = np.linalg.norm(A - A[g[f]], axis=1) > tol
-    nearest = f.copy()
-    points = np.asarray(forward["target_points"], np.float64).copy()
-    if replaced.any():
-        frame = cKDTree(B).query(A[replaced])[1].astype(np.int64)
-        nearest[replaced] = frame
-        points[replaced] = B[frame]
-    return {"source_points": np.asarray(forward["source_points"], np.float64), "target_points": points,
-            "nearest": nearest, "weight": np.asarray(forward["weight"], np.float64), "replaced": replaced}
+def _surface_projector(ws: Workspace, shape_id: str):
+    """Closest point of the shape's reconstruction (normalised frame), read once per file version."""
+    path = ws.require(ws.reconstruction(shape_id), f"reconstruction of {shape_id!r}", "genanalysis reconstruct")
+    vertices, faces = _read_reconstruction(str(path), path.stat().st_mtime_ns)
+    return lambda x: igl.point_mesh_squared_distance(np.asarray(x, np.float64), vertices, faces)[2]
 
 
-def read_correspondence(ws: Workspace, source: str, target: str, round_trip_tol: float | None = None
+@functools.lru_cache(maxsize=64)
+def _read_reconstruction(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    return read_triangles(path)
+
+
+def read_correspondence(ws: Workspace, source: str, target: str, match: MatchConfig | None = None
                         ) -> dict[str, np.ndarray]:
     """``source_points``, ``target_points``, ``nearest``, ``weight`` and ``replaced`` of the match source -> target.
 
-    With ``round_trip_tol`` (``match.round_trip_tol``) and a match target -> source in the
-    workspace, points whose round trip misses take frame-nn's point (:func:`round_trip_fallback`);
-    otherwise, and by default, Stage III's match as it is (``replaced`` all False).
+    ``match.correspondence`` (:mod:`genanalysis.matching.consistency`): ``"paper"`` (or no
+    ``match``) gives Stage III's match as it is (``replaced`` all False); ``"round-trip"``
+    swaps frame-nn in where the round trip through the match back misses; ``"consistent"``
+    (default) also smooths the match over the source, onto the target's reconstruction, and
+    gives each point the frame confidence. Without a match back both skip the round trip.
     """
     forward = read_match(ws, source, target)
-    if round_trip_tol is not None and ws.match(target, source).exists():
-        path = ws.match(source, target)
-        try:
-            return round_trip_fallback(read_analysis(ws, source)["points"], read_analysis(ws, target)["points"],
-                                       forward, read_match(ws, target, source), round_trip_tol)
-        except InputError as err:
-            raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", path) from None
-    return {"source_points": np.asarray(forward["source_points"], np.float64),
-            "target_points": np.asarray(forward["target_points"], np.float64),
-            "nearest": np.asarray(forward["nearest"], np.int64),
-            "weight": np.asarray(forward["weight"], np.float64),
-            "replaced": np.zeros(len(forward["nearest"]), bool)}
+    mode = "paper" if match is None else match.correspondence
+    if mode == "paper":
+        return {"source_points": np.asarray(forward["source_points"], np.float64),
+                "target_points": np.asarray(forward["target_points"], np.float64),
+                "nearest": np.asarray(forward["nearest"], np.int64),
+                "weight": np.asarray(forward["weight"], np.float64),
+                "replaced": np.zeros(len(forward["nearest"]), bool)}
+    path = ws.match(source, target)
+    backward = read_match(ws, target, source) if ws.match(target, source).exists() else None
+    A, B = read_analysis(ws, source)["points"], read_analysis(ws, target)["points"]
+    try:
+        if mode == "round-trip":
+            if backward is None:
+                return read_correspondence(ws, source, target, None)
+            return round_trip_fallback(A, B, forward, backward, match.round_trip_tol)
+        return consistent_correspondence(A, B, forward, backward, _surface_projector(ws, target),
+                                         tol=match.round_trip_tol, neighbours=match.smoothing_neighbours,
+                                         passes=match.smoothing_passes,
+                                         confidence_distance=match.confidence_distance)
+    except InputError as err:
+        raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", path) from None
 
 
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,

@@ -14,6 +14,7 @@ the collection and writes
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -22,11 +23,11 @@ import numpy as np
 from genanalysis import provenance
 from genanalysis.analysis.angle_distance import normal_angle_distance
 from genanalysis.analysis.stage import read_analysis
-from genanalysis.config import Config
+from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.io.dataset import Entry, load
 from genanalysis.io.writers import write_ply
-from genanalysis.matching.stage import match_purpose, read_correspondence
+from genanalysis.matching.stage import READ_TIME_SETTINGS, match_purpose, read_correspondence
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import to_frame
 from genanalysis.segmentation.affinity import Correspondence
@@ -80,7 +81,18 @@ def _settings(cfg: Config, num_parts: int | None) -> dict[str, Any]:
     return cosegment_options(cfg) | {"num_oversegments": sc.num_oversegments, "tangent_cue": sc.tangent_cue,
                                      "requested_parts": num_parts, "input_mapping": sc.input_mapping,
                                      "input_smoothness": sc.input_smoothness,
-                                     "round_trip_tol": cfg.match.round_trip_tol}
+                                     "correspondence": _read_settings(cfg)}
+
+
+def stage4_matches(cfg: Config) -> MatchConfig:
+    """How Stage IV reads the matches: ``cfg.match`` with ``segment.correspondence``."""
+    return dataclasses.replace(cfg.match, correspondence=cfg.segment.correspondence)
+
+
+def _read_settings(cfg: Config) -> dict[str, Any]:
+    """How Stage IV reads the matches (``segment.correspondence`` and the ``match.*`` reading settings)."""
+    match = stage4_matches(cfg)
+    return {k: getattr(match, k) for k in READ_TIME_SETTINGS if k != "neighbours"}
 
 
 def stored_oversegments(path: Path, num_samples: int, num_segments: int) -> np.ndarray | None:
@@ -166,7 +178,7 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
     index = {i: s for s, i in enumerate(ids)}
     correspondences = {}
     for a, b in linked:
-        mt = read_correspondence(ws, a, b, cfg.match.round_trip_tol)
+        mt = read_correspondence(ws, a, b, stage4_matches(cfg))
         nearest = np.asarray(mt["nearest"], np.int64)
         if nearest.shape != (counts[index[a]],) or (nearest.size and nearest.max() >= counts[index[b]]):
             tqdm.write(f"genanalysis: ignored {ws.match(a, b)}: it does not fit the current analyses")

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from genanalysis.analysis.stage import read_analysis
-from genanalysis.config import Config
+from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
 from genanalysis.matching.stage import match_stage, read_correspondence
 from genanalysis.progress import tqdm
@@ -94,10 +94,10 @@ def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> 
     """Make sure every pair (source != target) has a match file; returns pair -> failure message.
 
     Missing pairs are matched now when ``cfg.transfer.run_missing``, else reported as
-    missing, with the match file's path in the message. With ``match.round_trip_tol`` the
-    matches back (target -> source) are made too, so the round trip can be checked.
+    missing, with the match file's path in the message. Unless ``match.correspondence`` is
+    "paper", the matches back (target -> source) are made too, so the round trip can be checked.
     """
-    wanted = list(pairs) + ([(b, a) for a, b in pairs] if cfg.match.round_trip_tol is not None else [])
+    wanted = list(pairs) + ([(b, a) for a, b in pairs] if cfg.match.correspondence != "paper" else [])
     missing = [p for p in dict.fromkeys(wanted) if p[0] != p[1] and not ws.match(*p).exists()]
     failed: dict[tuple[str, str], str] = {}
     if not missing:
@@ -115,16 +115,16 @@ def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> 
 
 
 def carried(ws: Workspace, source: str, target: str, source_analysis: dict | None = None,
-            round_trip_tol: float | None = None) -> Carried:
+            match: MatchConfig | None = None) -> Carried:
     """The source's samples on the target: from the match file, or themselves (weight 1) when source == target.
 
-    ``round_trip_tol``: ``match.round_trip_tol`` (:func:`~genanalysis.matching.stage.read_correspondence`).
+    ``match``: how the match is read (:func:`~genanalysis.matching.stage.read_correspondence`).
     """
     if source == target:
         a = source_analysis if source_analysis is not None else _analysis(ws, source)
         pts = np.asarray(a["points"], np.float64)
         return Carried(source, pts, np.ones(len(pts)))
-    m = read_correspondence(ws, source, target, round_trip_tol)
+    m = read_correspondence(ws, source, target, match)
     return Carried(source, np.asarray(m["target_points"], np.float64), np.asarray(m["weight"], np.float64))
 
 
@@ -155,7 +155,7 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
         if (source, target) in failed_pairs:
             problems.append(failed_pairs[(source, target)])
             continue
-        c = carried(ws, source, target, round_trip_tol=cfg.match.round_trip_tol)
+        c = carried(ws, source, target, match=cfg.match)
         if len(c.points) != len(lab):
             problems.append(f"{ws.match(source, target)}: {len(c.points)} carried samples but the source has "
                             f"{len(lab)} (rerun `genanalysis match --force`)")
@@ -393,7 +393,7 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
         try:
             if (source, t) in failed_pairs:
                 raise WorkspaceError(failed_pairs[(source, t)])
-            c = carried(ws, source, t, round_trip_tol=cfg.match.round_trip_tol)
+            c = carried(ws, source, t, match=cfg.match)
             if len(c.points) != len(samples):
                 raise WorkspaceError(f"{len(c.points)} carried samples but {source} has {len(samples)} "
                                      "(rerun `genanalysis match --force`)", ws.match(source, t))
