@@ -12,6 +12,9 @@ carried point gets the index of the nearest target analysis sample. Written to
     distortion (n,) float32        accumulated distortion e_i
     max_residual ()                max |g(., z_target)| over the landed points
     landed_fraction ()             fraction of the points with |g| <= match.max_residual
+
+The files hold Stage III's output as the paper makes it; :func:`read_correspondence` is how
+every later stage reads one (``match.correspondence``, :mod:`genanalysis.matching.consistency`).
 """
 
 from __future__ import annotations
