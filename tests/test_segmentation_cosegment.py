@@ -8,7 +8,7 @@ from genanalysis import testing
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.errors import ConfigError, InputError
-from genanalysis.segmentation.spectral import eigengap_num_parts, kmeans_parts, normalize_rows
+from genanalysis.segmentation.spectral import SoftClusters, eigengap_num_parts, kmeans_parts, merge_clusters, normalize_rows
 from genanalysis.segmentation import (
     block_affinity,
     choose_num_parts,
@@ -224,3 +224,56 @@ def test_fps_radii_against_brute_force():
         d = np.min(np.linalg.norm(X[:, None] - X[centres[:k]][None], axis=2), axis=1)
         assert centres[k] == np.argmax(d) and radii[k - 1] == pytest.approx(d.max())
     assert np.all(np.diff(radii) <= 1e-12)  # covering radii never grow
+
+
+def _blocks(sizes, inside=1.0, across=0.01):
+    """Dense affinity of blocks: ``inside`` within a block, ``across`` between blocks, no self-loops."""
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    W = np.where(owner[:, None] == owner[None], inside, across)
+    np.fill_diagonal(W, 0.0)
+    return W, owner
+
+
+def test_merge_clusters_joins_the_pieces_of_a_cut_block():
+    W, owner = _blocks([6, 3, 3])
+    # a clustering that cut block 0 in two and kept blocks 1 and 2
+    labels = np.array([0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3])
+    prob = np.eye(4)[labels] * 0.8 + 0.05
+    merged = merge_clusters(W, SoftClusters(labels, prob), 3)
+    np.testing.assert_array_equal(merged.labels, owner)
+    np.testing.assert_allclose(merged.probabilities[:, 0], prob[:, 0] + prob[:, 1])
+    np.testing.assert_allclose(merged.probabilities.sum(axis=1), 1.0)
+    # by hand: association W(A, B) / sqrt(vol A vol B) of the two halves is 9 / sqrt(vol^2) with
+    # vol = 3 * (2 + 3 + 6 * 0.01) for each half, against 0.09 / ... for any two blocks: they merge first
+    vol_half = 3 * (2 + 3 + 6 * 0.01)
+    assert 9 / vol_half > 0.09 / np.sqrt(vol_half * 3 * (2 + 9 * 0.01))
+    # nothing to merge at the clustering's own count or above
+    np.testing.assert_array_equal(merge_clusters(W, SoftClusters(labels, prob), 4).labels, labels)
+    np.testing.assert_array_equal(merge_clusters(W, SoftClusters(labels, prob), 1).labels, np.zeros(12))
+
+
+def test_over_clustering_gives_the_small_part_its_own_cluster():
+    # one large block (the fuselage) of 30 rows in a chain, and a small block of 4 attached weakly
+    n = 30
+    W = np.zeros((n + 4, n + 4))
+    for i in range(n - 1):
+        W[i, i + 1] = W[i + 1, i] = 1.0
+    W[n:, n:] = 1.0
+    W[n - 1, n] = W[n, n - 1] = 0.05
+    np.fill_diagonal(W, 0.0)
+    from genanalysis.segmentation.spectral import spectral_embedding
+
+    X = normalize_rows(spectral_embedding(W, 6))
+    plain = kmeans_parts(X, 2, seed=0)
+    assert len(np.unique(plain.labels[:n])) == 2  # k-means cuts the chain rather than isolating the block
+    merged = merge_clusters(W, kmeans_parts(X, 4, seed=0), 2)
+    assert len(np.unique(merged.labels[:n])) == 1 and len(np.unique(merged.labels[n:])) == 1
+    assert merged.labels[0] != merged.labels[n]
+
+
+def test_cosegment_over_clustering_is_k_means_then_merge(collection):
+    shapes, Ds, segs, corr = collection
+    pts = [s[0] for s in shapes]
+    res = cosegment(Ds, segs, pts, corr, num_parts=2, num_similar=2, over_clustering=2.0)
+    want = merge_clusters(res.affinity, kmeans_parts(normalize_rows(res.embedding), 4, seed=0), 2).labels
+    np.testing.assert_array_equal(np.concatenate(res.segment_labels), want)

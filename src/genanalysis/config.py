@@ -295,6 +295,9 @@ class SegmentConfig:
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
     embedding_columns: int | None = None
     """"njw": spectral embedding columns the k-means sees; None: all (9)."""
+    over_clustering: float = 1.0
+    """"njw": k-means into round(over_clustering * K) clusters, then merged pairwise, most
+    associated first (W(A, B) / sqrt(vol A vol B)), down to K; 1: plain k-means (README)."""
     input_mapping: Literal["surface", "centroid"] = "surface"
     """Sample labels -> input mesh faces: "surface" (samples vote on the face they lie on, the rest
     filled along the mesh, stopping at creases) or "centroid" (sample nearest each face centroid)."""
@@ -483,6 +486,8 @@ def _check_positive(cfg: Config) -> None:
                           f"({cfg.segment.max_parts})")
     if cfg.segment.embedding_columns is not None and cfg.segment.embedding_columns < 1:
         raise ConfigError(f"'segment.embedding_columns' must be >= 1 or null, got {cfg.segment.embedding_columns!r}")
+    if cfg.segment.over_clustering < 1:
+        raise ConfigError(f"'segment.over_clustering' must be >= 1 (1: plain k-means), got {cfg.segment.over_clustering!r}")
     if cfg.segment.min_parts < 2:
         raise ConfigError(f"'segment.min_parts' must be >= 2, got {cfg.segment.min_parts!r}")
     if cfg.model.depth < 2:

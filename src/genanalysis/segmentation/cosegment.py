@@ -27,6 +27,7 @@ from genanalysis.segmentation.spectral import (
     farthest_point_centres,
     fps_radii,
     kmeans_parts,
+    merge_clusters,
     normalize_rows,
     soft_kmeans,
     spectral_embedding,
@@ -72,6 +73,7 @@ def cosegment(
     clustering: str = "njw",
     project_shapes: bool = True,
     embedding_columns: int | None = None,
+    over_clustering: float = 1.0,
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -97,6 +99,8 @@ def cosegment(
         them (num_eigenvectors − 1). K columns (one per part) lifts the oracle rung of the
         README run (79 -> 90: the small arm part gets its own cluster) but drops COSEG
         chairs' (69 -> 54), so it is not the default (README).
+    over_clustering : "njw": k-means into round(over_clustering · K) clusters, then the most
+        associated ones merged until K are left (``merge_clusters``); 1: plain k-means.
 
     Returns
     -------
@@ -129,7 +133,10 @@ def cosegment(
             K = eigengap_num_parts(lam, max_parts, min_parts)
         if embedding_columns is not None and int(embedding_columns) < 1:
             raise ConfigError(f"embedding_columns = {embedding_columns} must be >= 1")
-        clusters = kmeans_parts(normalize_rows(X[:, :embedding_columns]), K, seed=seed)
+        pieces = min(max(K, int(round(over_clustering * K))), T)
+        clusters = kmeans_parts(normalize_rows(X[:, :embedding_columns]), pieces, seed=seed)
+        if pieces > K:
+            clusters = merge_clusters(block.W, clusters, K)
     else:
         if num_parts is None:
             centres, scores = fps_radii(X, min(int(max_parts), T))

@@ -267,6 +267,53 @@ def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 1
     return SoftClusters(np.searchsorted(used, km.labels_).astype(np.int64), prob[:, order])
 
 
+def merge_clusters(W: scipy.sparse.spmatrix | np.ndarray, clusters: SoftClusters, num_parts: int) -> SoftClusters:
+    """Merge clusters pairwise, most associated first, until ``num_parts`` are left.
+
+    The association of clusters A and B is W(A, B) / sqrt(vol A · vol B), W(A, B) the sum of
+    the affinities between their rows and vol the sum of a cluster's degrees: k-means in a
+    spectral embedding cuts a large part before it isolates a small one (the normalised cut
+    balances volumes); clustering into more clusters than parts and merging the pieces that
+    hold together most gives the small part its own cluster and the large part back.
+
+    Parameters
+    ----------
+    W : (T, T) symmetric non-negative affinity; clusters : a clustering of its rows.
+    num_parts : K >= 1 (no merge when the clustering has at most K clusters).
+
+    Returns
+    -------
+    SoftClusters with labels renumbered 0.. in order of use and the merged clusters'
+    probabilities summed.
+    """
+    W = scipy.sparse.csr_matrix(W, dtype=np.float64)
+    labels = np.asarray(clusters.labels, np.int64)
+    K0 = clusters.probabilities.shape[1]
+    owner = np.arange(K0)                      # the cluster each original cluster now belongs to
+    Z = scipy.sparse.csr_matrix((np.ones(labels.size), (np.arange(labels.size), labels)), shape=(labels.size, K0))
+    S = (Z.T @ W @ Z).toarray()
+    vol = np.asarray(Z.T @ np.asarray(W.sum(axis=1)).ravel()).ravel()
+    alive = np.zeros(K0, bool)
+    alive[np.unique(labels)] = True
+    while alive.sum() > max(int(num_parts), 1):
+        ids = np.flatnonzero(alive)
+        link = S[np.ix_(ids, ids)] / np.sqrt(np.maximum(np.outer(vol[ids], vol[ids]), 1e-300))
+        np.fill_diagonal(link, -np.inf)
+        i, j = np.unravel_index(int(np.argmax(link)), link.shape)
+        a, b = ids[i], ids[j]
+        S[a] += S[b]
+        S[:, a] += S[:, b]
+        vol[a] += vol[b]
+        alive[b] = False
+        owner[owner == b] = a
+    merged = owner[labels]
+    used, new = np.unique(merged, return_inverse=True)
+    prob = np.zeros((labels.size, used.size))
+    for k, u in enumerate(used):
+        prob[:, k] = clusters.probabilities[:, owner == u].sum(axis=1)
+    return SoftClusters(new.astype(np.int64), prob)
+
+
 def eigengap_num_parts(eigenvalues: np.ndarray, max_parts: int, min_parts: int = 2) -> int:
     """K in [min_parts, max_parts] after which the Laplacian spectrum jumps most: argmax_K λ_{K+1} − λ_K.
 

@@ -109,7 +109,8 @@ def cosegment_options(cfg: Config) -> dict[str, Any]:
     sc = cfg.segment
     return {"num_similar": sc.num_similar, "cross_weight": sc.cross_weight, "max_parts": sc.max_parts,
             "min_parts": sc.min_parts, "k": cfg.analysis.k, "clustering": sc.clustering,
-            "project_shapes": sc.project_shapes, "embedding_columns": sc.embedding_columns}
+            "project_shapes": sc.project_shapes, "embedding_columns": sc.embedding_columns,
+            "over_clustering": sc.over_clustering}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
