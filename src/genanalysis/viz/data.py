@@ -18,6 +18,7 @@ import numpy as np
 from genanalysis.errors import InputError, WorkspaceError
 from genanalysis.io.mesh import read_mesh as read_mesh_file
 from genanalysis.io.mesh import read_triangles
+from genanalysis.matching.stage import read_correspondence
 from genanalysis.workspace import Workspace, read_json
 
 #: What to run to produce each stage output (for "missing" messages).
@@ -43,7 +44,7 @@ class Analysis(NamedTuple):
 
 
 class Match(NamedTuple):
-    """Stage III output of one ordered pair."""
+    """The correspondence of one ordered pair (Stage III's, as the workspace reads it)."""
 
     source_points: np.ndarray  # (n, 3) float64
     target_points: np.ndarray  # (n, 3) float64
@@ -184,7 +185,8 @@ def read_labels(ws: Workspace, shape_id: str, n: int | None = None) -> np.ndarra
 
 
 def read_match(ws: Workspace, source: str, target: str) -> Match:
-    """WS/matches/<source>__<target>.npz, shapes and index range checked."""
+    """WS/matches/<source>__<target>.npz, shapes and index range checked, read as the workspace's
+    config says (``match.correspondence``, the reading transfer and evaluation use)."""
     path = require(ws.match(source, target), "match")
     d = _npz(path, ("source_points", "target_points", "nearest", "weight"))
     sp = _shape(path, "source_points", d["source_points"], (None, 3)).astype(np.float64)
@@ -194,6 +196,10 @@ def read_match(ws: Workspace, source: str, target: str) -> Match:
     if not np.issubdtype(nearest.dtype, np.integer) or (n and nearest.min() < 0):
         raise WorkspaceError("nearest must hold non-negative integer indices", path)
     weight = _shape(path, "weight", d["weight"], (n,)).astype(np.float64)
+    match = ws.read_config().match if ws.config_json.exists() else None
+    if match is not None and match.correspondence != "paper":
+        read = read_correspondence(ws, source, target, match)
+        return Match(read["source_points"], read["target_points"], read["nearest"], read["weight"])
     return Match(sp, tp, nearest.astype(np.int64), weight)
 
 

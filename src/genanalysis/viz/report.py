@@ -307,6 +307,10 @@ def _correspondences(ctx: _Ctx, max_pairs: int) -> tuple[str, bool]:
              "nearby). Hover over or click a source point: a red segment joins it to where it lands on the "
              "target, and the line below gives its weight (the confidence, in [0, 1]; above 0.5 counts as "
              "confident).</p>")
+    if ctx.ws.config_json.exists():
+        reading = ctx.ws.read_config().match.correspondence
+        intro += (f"<p>Matches read as transfer and evaluation read them (<code>match.correspondence = "
+                  f"{_e(reading)}</code>; <code>paper</code>: Stage III's own).</p>")
     more = (f'<p class="note">Showing {len(views)} of {len(pairs)} pairs.</p>' if len(pairs) > max_pairs else "")
     controls = (f'<p><label>pair <select id="corr-pair">{options}</select></label>'
                 '<label>colour <select id="corr-colour"><option value="position">source position</option>'
