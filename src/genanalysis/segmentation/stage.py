@@ -92,6 +92,8 @@ def stage4_matches(cfg: Config) -> MatchConfig:
 def _read_settings(cfg: Config) -> dict[str, Any]:
     """How Stage IV reads the matches (``segment.correspondence`` and the ``match.*`` reading settings)."""
     match = stage4_matches(cfg)
+    if match.correspondence == "paper":
+        return {"correspondence": "paper"}
     return {k: getattr(match, k) for k in READ_TIME_SETTINGS if k != "neighbours"}
 
 
