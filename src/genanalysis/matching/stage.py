@@ -194,13 +194,17 @@ def read_match(ws: Workspace, source: str, target: str) -> dict[str, np.ndarray]
 def _surface_projector(ws: Workspace, shape_id: str):
     """Closest point of the shape's reconstruction (normalised frame), read once per file version."""
     path = ws.require(ws.reconstruction(shape_id), f"reconstruction of {shape_id!r}", "genanalysis reconstruct")
-    vertices, faces = _read_reconstruction(str(path), path.stat().st_mtime_ns)
-    return lambda x: igl.point_mesh_squared_distance(np.asarray(x, np.float64), vertices, faces)[2]
+    vertices, faces, tree = _reconstruction_tree(str(path), path.stat().st_mtime_ns)
+    return lambda x: tree.squared_distance(vertices, faces, np.asarray(x, np.float64))[2]
 
 
 @functools.lru_cache(maxsize=64)
-def _read_reconstruction(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
-    return read_triangles(path)
+def _reconstruction_tree(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray, Any]:
+    """The mesh at ``path`` and its AABB tree (built once per file version)."""
+    vertices, faces = read_triangles(path)
+    tree = igl.AABB()
+    tree.init(vertices, faces)
+    return vertices, faces, tree
 
 
 def read_correspondence(ws: Workspace, source: str, target: str, match: MatchConfig | None = None
