@@ -12,7 +12,7 @@ from genanalysis.errors import InputError
 from genanalysis.procedural import generate, sample_surface, true_correspondence
 from genanalysis.procedural import make as make_mod
 from genanalysis.procedural.folder import (is_procedural_folder, labels_path, list_ids, mesh_path, read_procedural,
-                                           read_shape)
+                                           read_shape, write_shape_files)
 from genanalysis.procedural.make import make_shapes
 
 
@@ -46,7 +46,11 @@ def test_manifest_and_files(folder):
 
 def test_read_shape_round_trips(folder):
     out, _ = folder
-    ref = generate("chair", 11, 1)
+    ref, ref2 = generate("chair", 11, 1), generate("chair", 11, 2)
+    # the files of exactly these shapes (manifold3d's parallel union may triangulate a second
+    # generation differently on a loaded machine, so the reference is what was written)
+    write_shape_files(out, ref)
+    write_shape_files(out, ref2)
     shape = read_shape(out, "chair_0001")
     assert shape.format == "procedural" and shape.category == "chair" and shape.id == "chair_0001"
     np.testing.assert_array_equal(shape.points, ref.vertices)  # float64 PLY: exact
@@ -65,7 +69,7 @@ def test_read_shape_round_trips(folder):
     back = read_procedural(out, "chair_0001")
     other = read_procedural(out, "chair_0002")
     smp = sample_surface(ref, 300, np.random.default_rng(0))
-    a = true_correspondence(ref, smp.points, smp.face_index, generate("chair", 11, 2))
+    a = true_correspondence(ref, smp.points, smp.face_index, ref2)
     b = true_correspondence(back, smp.points, smp.face_index, other)
     np.testing.assert_array_equal(a.present, b.present)
     np.testing.assert_allclose(a.points[a.present], b.points[b.present], atol=1e-12)
