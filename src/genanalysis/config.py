@@ -250,7 +250,8 @@ class MatchConfig:
     min_weight: float = 1e-3
     """A pair whose mean weight is below this has no overlap (skipped)."""
     correspondence: Literal["paper", "round-trip", "consistent"] = "consistent"
-    """How Stage IV, transfer and evaluation read a match (README, matching/consistency.py):
+    """How transfer, evaluation and the report read a match (Stage IV: ``segment.correspondence``;
+    README, matching/consistency.py):
     "paper": Stage III's points and distortion weights as the paper makes them; "round-trip":
     where the match back exists, a source sample whose round trip source -> target -> source ends
     farther than ``round_trip_tol`` from it takes frame-nn's point (the nearest target sample in

@@ -219,26 +219,25 @@ def read_correspondence(ws: Workspace, source: str, target: str, match: MatchCon
     """
     forward = read_match(ws, source, target)
     mode = "paper" if match is None else match.correspondence
-    if mode == "paper":
+    backward = None
+    if mode != "paper" and ws.match(target, source).exists():
+        backward = read_match(ws, target, source)
+    if mode == "paper" or (mode == "round-trip" and backward is None):
         return {"source_points": np.asarray(forward["source_points"], np.float64),
                 "target_points": np.asarray(forward["target_points"], np.float64),
                 "nearest": np.asarray(forward["nearest"], np.int64),
                 "weight": np.asarray(forward["weight"], np.float64),
                 "replaced": np.zeros(len(forward["nearest"]), bool)}
-    path = ws.match(source, target)
-    backward = read_match(ws, target, source) if ws.match(target, source).exists() else None
     A, B = read_analysis(ws, source)["points"], read_analysis(ws, target)["points"]
     try:
         if mode == "round-trip":
-            if backward is None:
-                return read_correspondence(ws, source, target, None)
             return round_trip_fallback(A, B, forward, backward, match.round_trip_tol)
         return consistent_correspondence(A, B, forward, backward, _surface_projector(ws, target),
                                          tol=match.round_trip_tol, neighbours=match.smoothing_neighbours,
                                          passes=match.smoothing_passes,
                                          confidence_distance=match.confidence_distance)
     except InputError as err:
-        raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", path) from None
+        raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", ws.match(source, target)) from None
 
 
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,
