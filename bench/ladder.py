@@ -9,6 +9,11 @@ own labels, the same three at automatic K, and the trivial baseline (k-means of 
 input elements' positions in the normalised frame, K parts). Each rung should be at
 most the one above it; the gaps say where quality is lost. ``--set`` changes Stage IV
 settings for this table only (the workspace is not written).
+
+A second table says why the clustering loses what it does (``affinity_contrast``): the mean
+affinity of adjacent segments of one shape with the same and with another true part, their
+ratio, and the fraction of the cross-shape affinity that joins segments of the same part,
+for each rung's matches.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import time
 
 import _realbench as rb
 
-from genanalysis.evaluation.ladder import ladder
+from genanalysis.evaluation.ladder import ladder, ladder_affinity
 from genanalysis.config import apply_overrides
 from genanalysis.workspace import Workspace
 
@@ -36,6 +41,10 @@ def main() -> None:
     table = [{k: (100 * v if isinstance(v, float) else v) for k, v in row.items()} for row in rows]
     rb.print_table(f"Ladder of {args.workspace} (vote mIoU x 100, per input element; {time.perf_counter() - t:.0f} s)",
                    table)
+    rb.print_table("Stage IV's affinity (within: adjacent segments of one shape; cross: between shapes)",
+                   [{"matches": r["matches"], "within, same part": f"{r['within_same']:.3f}",
+                     "within, other part": f"{r['within_other']:.3f}", "contrast": f"{r['contrast']:.2f}",
+                     "cross, same part": f"{r['cross_same']:.3f}"} for r in ladder_affinity(ws, cfg)])
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from genanalysis.errors import InputError
 from genanalysis.evaluation.coseg import coseg_vote
 from genanalysis.evaluation.ladder import (
     RUNGS,
+    affinity_contrast,
     frame_nn_correspondence,
     kmeans_baseline,
     ladder,
@@ -112,3 +113,22 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
         m = min(cfg.segment.num_oversegments, len(a["points"]))
         expected = oversegment(shape_distance(a, False), a["points"], m, k=cfg.analysis.k)
         np.testing.assert_array_equal(seg, expected)
+
+
+def test_affinity_contrast_by_hand():
+    # two shapes of three segments in a chain 0-1-2; parts [0, 0, 1] and [0, 1, 1]
+    W = np.zeros((6, 6))
+    for i, j, w in [(0, 1, 0.6), (1, 2, 0.2), (0, 2, 0.05),  # shape 0: (0, 2) do not touch
+                    (3, 4, 0.3), (4, 5, 0.8),                  # shape 1
+                    (0, 3, 0.4), (2, 4, 0.4), (1, 5, 0.2)]:    # cross-shape: the last joins parts 0 and 1
+        W[i, j] = W[j, i] = w
+    chain = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], bool)
+    got = affinity_contrast(W, np.array([0, 3, 6]), np.array([0, 0, 1, 0, 1, 1]), [chain, chain])
+    assert got["within_same"] == pytest.approx((0.6 + 0.8) / 2)
+    assert got["within_other"] == pytest.approx((0.2 + 0.3) / 2)
+    assert got["contrast"] == pytest.approx(0.7 / 0.25)
+    assert got["cross_same"] == pytest.approx(0.8 / 1.0)
+    W[:3, 3:] = W[3:, :3] = 0.0  # no cross-shape links: undefined, not 0
+    assert np.isnan(affinity_contrast(W, np.array([0, 3, 6]), np.zeros(6, int), [chain, chain])["cross_same"])
+    with pytest.raises(InputError):
+        affinity_contrast(W, np.array([0, 3, 6]), np.zeros(5, int), [chain, chain])

@@ -15,6 +15,9 @@ input element with the majority-vote mapping (``coseg_vote``). From the top:
   (:func:`kmeans_baseline`), no learning at all.
 
 Monotone rungs (samples >= over-segments >= oracle >= ours) say where quality is lost.
+:func:`affinity_contrast` says why the clustering loses what it does: how much more a
+segment is linked to an adjacent segment of its own part than to one of another part,
+and how much of the cross-shape affinity joins segments of the same part.
 """
 
 from __future__ import annotations
@@ -24,16 +27,19 @@ from typing import Sequence
 
 import igl
 import numpy as np
+import scipy.sparse
 from scipy.spatial import cKDTree
 from sklearn.cluster import KMeans
 
+from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import InputError
 from genanalysis.evaluation.coseg import category_mean, coseg_vote
 from genanalysis.matching.stage import match_purpose, read_correspondence
-from genanalysis.segmentation.affinity import Correspondence
+from genanalysis.segmentation.affinity import Correspondence, block_affinity
 from genanalysis.segmentation.cosegment import cosegment
+from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.stage import (cosegment_options, input_labels, read_input_shape, shape_distance,
                                            stage4_matches, stored_oversegments)
@@ -104,6 +110,50 @@ def frame_nn_correspondence(points_a: np.ndarray, points_b: np.ndarray) -> Corre
     """Each sample of a to the nearest sample of b in the common frame (weight 1)."""
     index = cKDTree(np.asarray(points_b, np.float64)).query(np.asarray(points_a, np.float64))[1]
     return Correspondence(index.astype(np.int64), np.ones(len(points_a)))
+
+
+def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
+                      adjacency: Sequence[np.ndarray]) -> dict[str, float]:
+    """How well a block affinity tells parts apart.
+
+    Parameters
+    ----------
+    W : (T, T) symmetric segment affinity (``block_affinity``); offsets : (S + 1,) its row offsets.
+    segment_parts : (T,) int, the (majority) true part of every segment.
+    adjacency : S bool arrays (m_s, m_s), which segments of a shape touch.
+
+    Returns
+    -------
+    dict with ``within_same`` / ``within_other`` (mean affinity of the adjacent segment pairs
+    of one shape with the same / another part; NaN when there are none), ``contrast`` (their
+    ratio) and ``cross_same`` (the fraction of the affinity between shapes that joins
+    segments of the same part; NaN without cross-shape links).
+    """
+    W = scipy.sparse.csr_matrix(W, dtype=np.float64)
+    parts = np.asarray(segment_parts, np.int64)
+    offsets = np.asarray(offsets, np.int64)
+    if W.shape != (parts.size, parts.size) or offsets[-1] != parts.size or len(adjacency) != len(offsets) - 1:
+        raise InputError(f"W {W.shape}, {parts.size} segment parts and {len(offsets) - 1} shapes disagree")
+    same, other = [], []
+    for s, adj in enumerate(adjacency):
+        lo, hi = offsets[s], offsets[s + 1]
+        block = W[lo:hi, lo:hi].toarray()
+        p = parts[lo:hi]
+        pair = np.triu(np.asarray(adj, bool), 1)
+        equal = p[:, None] == p[None, :]
+        same.append(block[pair & equal])
+        other.append(block[pair & ~equal])
+    same, other = np.concatenate(same), np.concatenate(other)
+    within_same = float(same.mean()) if same.size else float("nan")
+    within_other = float(other.mean()) if other.size else float("nan")
+    shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    C = W.tocoo()
+    cross = shape[C.row] != shape[C.col]
+    total = float(C.data[cross].sum())
+    joined = float(C.data[cross & (parts[C.row] == parts[C.col])].sum())
+    return {"within_same": within_same, "within_other": within_other,
+            "contrast": within_same / within_other if other.size and within_other > 0 else float("nan"),
+            "cross_same": joined / total if total > 0 else float("nan")}
 
 
 def kmeans_baseline(element_points: Sequence[np.ndarray], num_parts: int, seed: int = 0) -> list[np.ndarray]:
@@ -202,17 +252,10 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
     cfg = cfg or ws.read_config()
     col = _Collection(ws, cfg)
     K = int(num_parts or col.num_parts)
-    analyses = col.analyses
     rows = [{"rung": "samples", "K": col.num_parts} | col.score(col.truth),
             {"rung": "over-segments", "K": col.num_parts}
             | col.score([segment_majority(seg, t) for seg, t in zip(col.segments, col.truth)])]
-    matches = {
-        "oracle": {(a, b): oracle_correspondence(analyses[a]["points"], col.truth[a], analyses[b]["points"],
-                                                 col.truth[b]) for a, b in col.pairs},
-        "frame-nn": {(a, b): frame_nn_correspondence(analyses[a]["points"], analyses[b]["points"])
-                     for a, b in col.pairs},
-        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b], stage4_matches(cfg)) for a, b in col.pairs},
-    }
+    matches = _matches(ws, col)
     for name, corr in matches.items():
         labels, used = col.stage4(corr, K)
         rows.append({"rung": name, "K": used} | col.score(labels))
@@ -225,6 +268,35 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
         labels, used = col.stage4(corr, None)
         rows.append({"rung": f"{name} (auto K)", "K": used} | col.score(labels))
     rows.append({"rung": "trivial k-means", "K": K} | col.score_elements(kmeans_baseline(col.elements, K, seed)))
+    return rows
+
+
+def _matches(ws: Workspace, col: _Collection) -> dict[str, dict]:
+    """The oracle, frame-nn and Stage III correspondences of every linked pair."""
+    an = col.analyses
+    return {
+        "oracle": {(a, b): oracle_correspondence(an[a]["points"], col.truth[a], an[b]["points"], col.truth[b])
+                   for a, b in col.pairs},
+        "frame-nn": {(a, b): frame_nn_correspondence(an[a]["points"], an[b]["points"]) for a, b in col.pairs},
+        "ours": {(a, b): _stage3(ws, col.ids[a], col.ids[b], stage4_matches(col.cfg)) for a, b in col.pairs},
+    }
+
+
+def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> list[dict]:
+    """:func:`affinity_contrast` of Stage IV's block affinity on each rung's matches (oracle,
+    frame-nn, ours), on a finished workspace whose inputs carry ground-truth labels."""
+    ws = Workspace(ws)
+    cfg = cfg or ws.read_config()
+    col = _Collection(ws, cfg)
+    sc = cfg.segment
+    graphs = [knn_graph(a["points"], cfg.analysis.k) for a in col.analyses]
+    parts = np.concatenate([np.asarray([np.bincount(t[seg == s]).argmax() for s in range(seg.max() + 1)])
+                            for seg, t in zip(col.segments, col.truth)])
+    adjacency = [segment_adjacency(seg, g, seg.max() + 1) for seg, g in zip(col.segments, graphs)]
+    rows = []
+    for name, corr in _matches(ws, col).items():
+        block = block_affinity(col.distances, col.segments, graphs, corr, sc.num_similar, sc.cross_weight)
+        rows.append({"matches": name} | affinity_contrast(block.W, block.offsets, parts, adjacency))
     return rows
 
 
