@@ -7,9 +7,9 @@ import torch
 from genanalysis.aaap.analytic import two_box_family
 from genanalysis.aaap.energy import aaap_matrices
 from genanalysis.aaap.neighbors import knn_neighborhoods
-from genanalysis.aaap.surface import marching_cubes_points, sdf_gradients
+from genanalysis.aaap.surface import marching_cubes_points, newton_project, sdf_gradients
 from genanalysis.errors import InputError
-from genanalysis.matching.propagate import confidence, local_distortion, match_shapes
+from genanalysis.matching.propagate import confidence, local_distortion, match_shapes, project_jointly
 
 
 @pytest.fixture(scope="module")
@@ -57,10 +57,12 @@ def test_confidence():
     assert np.all(confidence(np.zeros(5)) == 1)
 
 
-def test_match_lands_on_target_and_follows_true_motion(family, source):
+@pytest.mark.parametrize("iterations, refresh", [(8, True), (3, False)])
+def test_match_lands_on_target_and_follows_true_motion(family, source, iterations, refresh):
     z0, p0 = source
     z1 = torch.tensor([0.3, 0.25, 0.2], dtype=torch.float64)
-    res = match_shapes(family.sdf, z0, z1, p0, num_steps=3, k=10, tol=1e-6)
+    res = match_shapes(family.sdf, z0, z1, p0, num_steps=3, k=10, tol=1e-6, max_projection_iterations=iterations,
+                       refresh_energy=refresh)
     g = sdf_gradients(family.sdf, torch.as_tensor(res.points), z1, with_grad_z=False).values
     assert res.max_residual < 1e-6 and float(g.abs().max()) < 1e-6
     assert len(res.path) == 5 and res.weight.shape == (len(p0),)
@@ -71,6 +73,22 @@ def test_match_lands_on_target_and_follows_true_motion(family, source):
     # the true motion moves points by up to ~0.2; matched points stay within a few % of the diagonal
     assert err.mean() < 0.1 * naive.mean()
     assert err.mean() < 0.01
+
+
+def test_fallback_moves_only_the_points_off_the_level_set(family, source):
+    z0, p0 = source
+    on = newton_project(family.sdf, torch.as_tensor(p0), z0, steps=20).numpy()
+    normals = sdf_gradients(family.sdf, torch.as_tensor(on), z0, with_grad_z=False).grad_x.numpy()
+    off = np.arange(len(on)) % 3 == 0
+    start = on + 0.01 * off[:, None] * normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    mats = aaap_matrices(start, knn_neighborhoods(start, normals, 10), 0.01, 0.01)
+    tol = 1e-6
+    assert np.abs(sdf_gradients(family.sdf, torch.as_tensor(on), z0, with_grad_z=False).values.numpy()).max() < tol
+    proj = project_jointly(family.sdf, z0, start, mats, tol=tol, max_iterations=0)  # no joint step: fallback alone
+    np.testing.assert_array_equal(proj.points[~off], start[~off])
+    assert proj.max_residual < tol and np.abs(proj.points[off] - start[off]).max() > 1e-3
+    np.testing.assert_allclose(proj.residuals, np.abs(sdf_gradients(family.sdf, torch.as_tensor(proj.points), z0,
+                                                                    with_grad_z=False).values.numpy()), atol=1e-12)
 
 
 def test_bad_codes(family, source):

@@ -237,12 +237,21 @@ class AnalysisConfig:
 class MatchConfig:
     """Stage III (DESIGN §7)."""
 
-    num_steps: int = 5
-    """K intermediate shapes."""
+    num_steps: int = 10
+    """K intermediate shapes (the paper's 5; the paper preset keeps it). 10 with 3 projection
+    iterations and the starting points' energy costs what 5 with 8 and the predicted points' energy
+    cost, and lowers the error on every built-in collection measured (README)."""
     neighbours: int = 5
     """Pairs: each shape's nearest neighbours in latent space (plus a spanning tree)."""
     projection_tol: float = 1e-4
     """Joint projection stops when max |g| falls below this."""
+    projection_iterations: int = 3
+    """Gauss-Newton iterations of each joint projection; the points still off the level set
+    then take per-point Newton steps."""
+    refresh_energy: bool = False
+    """The joint projection's AAAP energy is that of the predicted points (True) or that of the
+    step's starting points, already built for the displacement operator (False: one
+    neighbourhood search and one assembly fewer per step)."""
     max_residual: float = 1e-2
     """A matched point with final |g| above this did not reach the target (weight 0)."""
     min_landed: float = 0.5
@@ -514,9 +523,10 @@ def _tiny() -> Config:
 
 def _cpu() -> Config:
     # the dataclass defaults: Stage I sized for a shared 2-core CPU, Stages II-IV so that
-    # `run --data builtin:chair:12 --preset cpu` stays inside 10 min there. Stage III takes the
-    # paper's K = 5 intermediate shapes: on the README run K = 2 / 5 / 10 gave correspondence
-    # error 0.068 / 0.051 / 0.039 (frame-nn 0.039) at 55 / 88 / 158 s for 76 pairs
+    # `run --data builtin:chair:12 --preset cpu` stays inside 10 min there. Stage III: on the
+    # README run K = 2 / 5 / 10 (8 projection iterations) gave correspondence error 0.068 / 0.051 /
+    # 0.039 (frame-nn 0.039) at 55 / 88 / 158 s for 76 pairs; K = 10 with 3 iterations and the
+    # starting points' energy takes the time of K = 5 (README)
     return Config(preset="cpu")
 
 
@@ -532,7 +542,7 @@ def _paper() -> Config:
         fit=FitConfig(steps=800, samples_per_step=8192),
         reconstruct=ReconstructConfig(resolution=256),
         analysis=AnalysisConfig(num_points=2000, num_fields=20),
-        match=MatchConfig(neighbours=10),
+        match=MatchConfig(num_steps=5, neighbours=10, projection_iterations=8, refresh_energy=True),
     )
 
 

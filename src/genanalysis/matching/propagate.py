@@ -102,21 +102,22 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
         solver = AAAPSolver.from_matrices(p, grads.grad_x.cpu().double().numpy(), matrices)
         p = p + solver.solve(g)
     x = torch.as_tensor(p, dtype=z.dtype, device=z.device)
-    g = sdf_gradients(sdf, x, z, with_grad_z=False).values
-    if fallback_steps and float(g.abs().max()) >= tol:
+    residuals = sdf_gradients(sdf, x, z, with_grad_z=False).values.abs().cpu().double().numpy()
+    off = residuals >= tol
+    if fallback_steps and off.any():
         # Points whose neighbourhood has nowhere to go on the next shape (a part that
         # vanishes) are pulled onto the surface one by one; their distortion records the jump.
-        x = newton_project(sdf, x, z, steps=fallback_steps, max_step=fallback_max_step)
-        g = sdf_gradients(sdf, x, z, with_grad_z=False).values
-        p = x.cpu().double().numpy()
-    residuals = g.abs().cpu().double().numpy()
+        moved = newton_project(sdf, x[torch.as_tensor(off, device=x.device)], z, steps=fallback_steps,
+                               max_step=fallback_max_step)
+        p[off] = moved.cpu().double().numpy()
+        residuals[off] = sdf_gradients(sdf, moved, z, with_grad_z=False).values.abs().cpu().double().numpy()
     return Projection(p, float(residuals.max()), it, residuals)
 
 
 def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, source_points: np.ndarray,
                  num_steps: int = 5, k: int = 10, mu_r: float = 0.01, mu_s: float = 0.01,
                  model: Model = "aaap", penalty: Penalty = "relative", tol: float = 1e-4,
-                 max_projection_iterations: int = 8) -> MatchResult:
+                 max_projection_iterations: int = 8, refresh_energy: bool = True) -> MatchResult:
     """Carry samples of the source shape onto the target shape (DESIGN §7).
 
     Parameters
@@ -127,6 +128,11 @@ def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, sourc
     num_steps : K, the number of intermediate shapes.
     k, mu_r, mu_s, model, penalty : AAAP settings (see :func:`genanalysis.aaap.aaap_matrices`).
     tol : projection tolerance on |g|.
+    max_projection_iterations : Gauss-Newton iterations of each joint projection (then the
+        points still off the level set take per-point Newton steps).
+    refresh_energy : True: the projection's AAAP energy is that of the predicted points (their
+        own neighbourhoods); False: that of the step's starting points, already assembled for the
+        displacement operator (the two differ by one step's motion).
     """
     z0 = torch.as_tensor(z_source)
     z1 = torch.as_tensor(z_target).to(z0)
@@ -145,10 +151,13 @@ def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, sourc
         op = aaap_operator(sdf, zk, p, k, mu_r, mu_s, model, penalty)
         v = (znext - zk).detach().cpu().double().numpy()
         predicted = p + op.M @ v
-        normals = sdf_gradients(sdf, torch.as_tensor(predicted, dtype=z0.dtype, device=z0.device), znext,
-                                with_grad_z=False).grad_x
-        nbhd = knn_neighborhoods(predicted, normals.cpu().double().numpy(), k)
-        matrices = aaap_matrices(predicted, nbhd, mu_r, mu_s, model, penalty)
+        if refresh_energy:
+            normals = sdf_gradients(sdf, torch.as_tensor(predicted, dtype=z0.dtype, device=z0.device), znext,
+                                    with_grad_z=False).grad_x
+            nbhd = knn_neighborhoods(predicted, normals.cpu().double().numpy(), k)
+            matrices = aaap_matrices(predicted, nbhd, mu_r, mu_s, model, penalty)
+        else:
+            matrices = op.solver.matrices
         proj = project_jointly(sdf, znext, predicted, matrices, tol, max_projection_iterations)
         distortion += local_distortion(p, proj.points, op.solver.matrices)
         residuals = proj.residuals

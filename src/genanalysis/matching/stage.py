@@ -132,7 +132,8 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
     rc, mc = cfg.regularizer, cfg.match
     result = match_shapes(sdf, z_source, z_target, source["points"].astype(np.float64), num_steps=mc.num_steps,
                           k=cfg.analysis.k, mu_r=rc.mu_r, mu_s=rc.mu_s, model=rc.model, penalty=rc.penalty,
-                          tol=mc.projection_tol)
+                          tol=mc.projection_tol, max_projection_iterations=mc.projection_iterations,
+                          refresh_energy=mc.refresh_energy)
     if not np.isfinite(result.points).all() or not np.isfinite(result.max_residual):
         raise InputError("projection onto the target diverged (non-finite points)", path)
     landed = result.residuals <= mc.max_residual
@@ -159,7 +160,7 @@ def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
     """What WS/matches/<source>__<target>.npz is made from: both analyses and codes, the decoder
     and the settings that change a match (not :data:`READ_TIME_SETTINGS`)."""
     settings = {k: v for k, v in dataclasses.asdict(cfg.match).items() if k not in READ_TIME_SETTINGS}
-    return provenance.record("match/2", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
+    return provenance.record("match/3", {"source analysis": ws.analysis(source), "target analysis": ws.analysis(target),
                                          "source code": ws.latent(source), "target code": ws.latent(target),
                                          "model": stage_checkpoint(ws)}, settings)
 
