@@ -26,11 +26,9 @@ import numpy as np
 from sklearn.cluster import AgglomerativeClustering
 from sklearn.mixture import GaussianMixture
 
-from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.analysis.distance import affine_fit_distance
 from genanalysis.evaluation.ladder import _Collection, _matches, affinity_contrast
 from genanalysis.segmentation.cosegment import cosegment
-from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.spectral import normalize_rows
 from genanalysis.segmentation.stage import cosegment_options
@@ -85,10 +83,7 @@ def rows_of(path: str) -> list[dict]:
         else:
             col.distances = _distances(col, variant)
             col.segments = [oversegment(D, p, min(m, len(p)), k=k) for D, p in zip(col.distances, points)]
-        graphs = [knn_graph(p, k) for p in points]
-        parts = np.concatenate([[np.bincount(t[seg == s]).argmax() for s in range(seg.max() + 1)]
-                                for seg, t in zip(col.segments, col.truth)])
-        adjacency = [segment_adjacency(seg, g, seg.max() + 1) for seg, g in zip(col.segments, graphs)]
+        _, parts, adjacency = col.affinity_inputs()
         row = {"variant": variant}
         for name in ("oracle", "ours"):
             for K in (col.num_parts, None):

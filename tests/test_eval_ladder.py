@@ -16,6 +16,7 @@ from genanalysis.evaluation.ladder import (
     oracle_correspondence,
     sample_truth,
     segment_majority,
+    segment_parts,
 )
 
 
@@ -42,6 +43,7 @@ def test_over_segment_rung_perfect_permuted_and_one_wrong_segment():
     # one segment straddles the boundary, 3 samples of part 0 and 1 of part 1: that sample goes wrong
     wrong = segment_majority(np.array([0, 0, 1, 1, 1, 1, 2, 2]), np.array([0, 0, 0, 0, 1, 1, 1, 1]))
     np.testing.assert_array_equal(wrong, [0, 0, 0, 0, 0, 0, 1, 1])  # tie 2:2 -> the smaller label
+    np.testing.assert_array_equal(segment_parts(np.array([0, 0, 1, 1, 1, 1, 2, 2]), gt), [0, 0, 1])  # per segment
     # by hand: IoU(part 0) = 4/6, IoU(part 1) = 2/4
     assert coseg_vote([wrong], [gt], [0, 1]).miou == pytest.approx((4 / 6 + 2 / 4) / 2)
     with pytest.raises(InputError):

@@ -75,10 +75,10 @@ def sample_truth(samples: np.ndarray, element_points: np.ndarray, element_labels
     return labels[keep[idx]]
 
 
-def segment_majority(segments: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Each sample takes the most frequent label of its segment (ties: the smaller label).
+def segment_parts(segments: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The most frequent label of each segment (ties: the smaller label).
 
-    segments : (n,) int segment ids; labels : (n,) int >= 0. Returns (n,) int64.
+    segments : (n,) int segment ids in [0, m); labels : (n,) int >= 0. Returns (m,) int64.
     """
     seg = np.asarray(segments, np.int64)
     lab = np.asarray(labels, np.int64)
@@ -88,7 +88,15 @@ def segment_majority(segments: np.ndarray, labels: np.ndarray) -> np.ndarray:
         raise InputError("labels must be >= 0")
     counts = np.zeros((seg.max() + 1, lab.max() + 1), np.int64)
     np.add.at(counts, (seg, lab), 1)
-    return counts.argmax(axis=1)[seg]
+    return counts.argmax(axis=1)
+
+
+def segment_majority(segments: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Each sample takes the most frequent label of its segment (ties: the smaller label).
+
+    segments : (n,) int segment ids; labels : (n,) int >= 0. Returns (n,) int64.
+    """
+    return segment_parts(segments, labels)[np.asarray(segments, np.int64)]
 
 
 def oracle_correspondence(points_a: np.ndarray, labels_a: np.ndarray, points_b: np.ndarray,
@@ -210,6 +218,15 @@ class _Collection:
         self.num_parts = int(max(len(np.unique(g[g >= 0])) for g in self.gt))
         self.cfg = cfg
 
+    def affinity_inputs(self) -> tuple[list, np.ndarray, list[np.ndarray]]:
+        """What :func:`affinity_contrast` needs of the current segments: the samples' kNN graphs,
+        the majority true part of every segment (all shapes in order) and each shape's segment
+        adjacency."""
+        graphs = [knn_graph(a["points"], self.cfg.analysis.k) for a in self.analyses]
+        parts = np.concatenate([segment_parts(seg, t) for seg, t in zip(self.segments, self.truth)])
+        adjacency = [segment_adjacency(seg, g, seg.max() + 1) for seg, g in zip(self.segments, graphs)]
+        return graphs, parts, adjacency
+
     def score(self, sample_labels: Sequence[np.ndarray]) -> dict[str, float]:
         """Per-category vote mIoU of sample labels mapped to the input elements, and their mean."""
         sc = self.cfg.segment
@@ -289,10 +306,7 @@ def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> li
     cfg = cfg or ws.read_config()
     col = _Collection(ws, cfg)
     sc = cfg.segment
-    graphs = [knn_graph(a["points"], cfg.analysis.k) for a in col.analyses]
-    parts = np.concatenate([np.asarray([np.bincount(t[seg == s]).argmax() for s in range(seg.max() + 1)])
-                            for seg, t in zip(col.segments, col.truth)])
-    adjacency = [segment_adjacency(seg, g, seg.max() + 1) for seg, g in zip(col.segments, graphs)]
+    graphs, parts, adjacency = col.affinity_inputs()
     rows = []
     for name, corr in _matches(ws, col).items():
         block = block_affinity(col.distances, col.segments, graphs, corr, sc.num_similar, sc.cross_weight)
