@@ -45,6 +45,13 @@ def test_a_translation_is_kept_exactly_and_an_outlier_is_mended(pair):
     np.testing.assert_allclose(out["weight"], 2.0 ** -((H / 0.1) ** 2))
     far = consistent_correspondence(A, B, forward, backward, _onto_plane, confidence_distance=H)
     np.testing.assert_allclose(far["weight"], 0.5)
+    # the agreement term: the mended point is 0.3 from Stage III's own, the rest agree with it
+    agree = consistent_correspondence(A, B, forward, backward, _onto_plane, tol=0.05, neighbours=9, passes=1,
+                                      confidence_distance=H, agreement_distance=0.3)
+    expected = np.full(len(A), 0.5)
+    expected[60] = 0.25
+    np.testing.assert_allclose(agree["weight"], expected)
+    np.testing.assert_allclose(agree["target_points"], out["target_points"])
 
 
 def test_a_missed_round_trip_takes_the_closest_target_point(pair):

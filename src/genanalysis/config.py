@@ -276,6 +276,9 @@ class MatchConfig:
     confidence_distance: float = 0.1
     """"consistent": distance from the source sample to the target surface (normalised frame) at
     which a correspondence's confidence is 0.5."""
+    agreement_distance: float = 0.0
+    """"consistent": distance between the read point and Stage III's own point (normalised frame) at
+    which the confidence halves again (0: the frame distance alone)."""
 
 
 @dataclass
@@ -319,6 +322,9 @@ class SegmentConfig:
     input_smoothness: float = 3.0
     """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
     mesh's concave creases (0: no graph cut)."""
+    mirror_weight: float = 0.0
+    """Weight of the within-shape links from each segment to its mirror image's segments, on shapes
+    symmetric about a plane x, y or z = 0 of the normalised frame (0: none, the paper's affinity)."""
 
 
 @dataclass
@@ -449,7 +455,8 @@ _MAY_BE_ZERO = {"data.test_count", "regularizer.start_step", "train.kl_weight", 
                 "regularizer.weight", "regularizer.newton_steps", "analysis.fit_penalty", "match.num_steps",
                 "match.min_landed", "match.min_weight", "segment.cross_weight", "segment.input_smoothness",
                 "reconstruct.min_component_fraction", "data.max_ambiguous", "regularizer.mu_r", "regularizer.mu_s",
-                "match.round_trip_tol", "match.smoothing_passes"}
+                "match.round_trip_tol", "match.smoothing_passes", "match.agreement_distance",
+                "segment.mirror_weight"}
 #: Fields that are fractions: at most 1.
 _FRACTIONS = {"match.min_landed", "match.min_weight", "reconstruct.min_component_fraction", "data.max_ambiguous",
               "train.lr_decay_factor"}

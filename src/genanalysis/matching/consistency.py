@@ -91,7 +91,7 @@ def round_trip_fallback(source_samples: np.ndarray, target_samples: np.ndarray, 
 def consistent_correspondence(source_samples: np.ndarray, target_samples: np.ndarray, forward: dict[str, np.ndarray],
                               backward: dict[str, np.ndarray] | None, project: Projector, tol: float = 0.1,
                               neighbours: int = 20, passes: int = 2, confidence_distance: float = 0.1,
-                              max_gap: float = 3.0) -> dict[str, np.ndarray]:
+                              agreement_distance: float = 0.0, max_gap: float = 3.0) -> dict[str, np.ndarray]:
     """Stage III's match a -> b, checked by its round trip, smoothed, and given a frame confidence.
 
     1. Where the match back exists, a source sample whose round trip misses by more than
@@ -100,8 +100,12 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
        ``neighbours`` nearest source samples (itself included) and is projected onto the target
        surface; a point that ends farther than ``max_gap`` times the target's mean sample
        spacing from every target sample keeps its point of step 1.
-    3. weight = 2 ** -(d / confidence_distance) ** 2, d the distance from the source sample to
-       the closest point of the target surface (normalised frame).
+    3. weight = 2 ** -((d / confidence_distance) ** 2 + (e / agreement_distance) ** 2), d the
+       distance from the source sample to the closest point of the target surface, e the distance
+       between the point of step 2 and Stage III's own point (normalised frame; the second term is
+       left out when ``agreement_distance`` is 0). A source sample on a part the target lacks is
+       often near the target (d small), but there Stage III's path and its smoothed neighbours
+       disagree.
 
     Parameters
     ----------
@@ -109,7 +113,8 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     forward : match a -> b (``target_points`` (n_a, 3), ``nearest`` (n_a,)); backward : match
         b -> a (``nearest`` (n_b,)) or None (no round-trip check).
     project : closest point of the target surface, (m, 3) -> (m, 3).
-    tol, confidence_distance : normalised-frame lengths (> 0); neighbours >= 1; passes >= 0.
+    tol, confidence_distance : normalised-frame lengths (> 0); agreement_distance : >= 0 (0: off);
+    neighbours >= 1; passes >= 0.
 
     Returns
     -------
@@ -140,6 +145,9 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     knn = cKDTree(A).query(A, min(int(neighbours), len(A)))[1].reshape(len(A), -1)
     for _ in range(int(passes)):
         points = on_target(A + np.median((points - A)[knn], axis=1), checked)
-    d = np.linalg.norm(frame - A, axis=1)
+    exponent = (np.linalg.norm(frame - A, axis=1) / confidence_distance) ** 2
+    if agreement_distance > 0:
+        stage3 = np.asarray(forward["target_points"], np.float64)
+        exponent += (np.linalg.norm(points - stage3, axis=1) / agreement_distance) ** 2
     return {"source_points": A, "target_points": points, "nearest": tree.query(points)[1].astype(np.int64),
-            "weight": np.exp2(-(d / confidence_distance) ** 2), "replaced": replaced}
+            "weight": np.exp2(-exponent), "replaced": replaced}

@@ -152,7 +152,7 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
 
 
 READ_TIME_SETTINGS = ("neighbours", "correspondence", "round_trip_tol", "smoothing_neighbours", "smoothing_passes",
-                      "confidence_distance")
+                      "confidence_distance", "agreement_distance")
 """``match.*`` settings that do not change a match file: which pairs, and how a match is read."""
 
 
@@ -236,7 +236,8 @@ def read_correspondence(ws: Workspace, source: str, target: str, match: MatchCon
         return consistent_correspondence(A, B, forward, backward, _surface_projector(ws, target),
                                          tol=match.round_trip_tol, neighbours=match.smoothing_neighbours,
                                          passes=match.smoothing_passes,
-                                         confidence_distance=match.confidence_distance)
+                                         confidence_distance=match.confidence_distance,
+                                         agreement_distance=match.agreement_distance)
     except InputError as err:
         raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", ws.match(source, target)) from None
 

@@ -7,6 +7,8 @@ pairs of adjacent segments.  Off-diagonal block of shapes i, j (j among the most
 similar shapes of i, or i among those of j):
     W_ij(s_i, s_j) = λ |o(s_i, s_j)| / max(|s_i|, |s_j|) · mean_o (w(p_i) + w(p_j)) / 2,
 o = the corresponding sample pairs (p_i ∈ s_i, p_j ∈ s_j).
+Optionally (a departure, ``mirror_weight`` > 0) the diagonal block of a mirror-symmetric shape
+also links each segment to its mirror image's segments (``symmetry.mirror_block``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import scipy.sparse
 
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.graph import segment_adjacency
+from genanalysis.segmentation.symmetry import mirror_block
 
 
 class Correspondence(NamedTuple):
@@ -92,6 +95,8 @@ def block_affinity(
     correspondences: Mapping[tuple[int, int], Correspondence],
     num_similar: int = 10,
     cross_weight: float = 2.0,
+    mirrors: Sequence[list[np.ndarray]] | None = None,
+    mirror_weight: float = 0.0,
 ) -> BlockAffinity:
     """Assemble W for a collection of S shapes.
 
@@ -103,6 +108,8 @@ def block_affinity(
     correspondences : {(a, b): Correspondence} for ordered shape pairs; index into b's samples.
     num_similar : int, the most similar shapes linked per shape.
     cross_weight : float, λ.
+    mirrors : per shape, its ``mirror_partners`` (None: no mirror links).
+    mirror_weight : float >= 0, weight of the mirror links in the diagonal blocks.
 
     Returns
     -------
@@ -111,8 +118,10 @@ def block_affinity(
     S = len(distances)
     if not (len(segments) == len(graphs) == S) or S == 0:
         raise InputError("distances, segments and graphs must list the same (non-zero) number of shapes")
-    if num_similar < 0 or cross_weight < 0:
-        raise ConfigError("num_similar and cross_weight must be >= 0")
+    if num_similar < 0 or cross_weight < 0 or mirror_weight < 0:
+        raise ConfigError("num_similar, cross_weight and mirror_weight must be >= 0")
+    if mirrors is not None and len(mirrors) != S:
+        raise InputError(f"mirrors must list one entry per shape ({S}), got {len(mirrors)}")
     sizes = []
     for s in range(S):
         seg = np.asarray(segments[s])
@@ -154,6 +163,8 @@ def block_affinity(
         if not sigma > 0:
             sigma = float(DO.max()) if DO.max() > 0 else 1.0
         block = np.exp(-(DO**2) / (2.0 * sigma**2))
+        if mirrors is not None and mirror_weight > 0 and mirrors[s]:
+            block += mirror_weight * mirror_block(mirrors[s], seg, m)
         np.fill_diagonal(block, 0.0)
         r, c = np.nonzero(block)
         rows.append(r + offsets[s]); cols.append(c + offsets[s]); vals.append(block[r, c])

@@ -20,6 +20,7 @@ import scipy.sparse
 
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.affinity import Correspondence, block_affinity
+from genanalysis.segmentation.symmetry import mirror_partners
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.segmentation.spectral import (
     choose_num_parts,
@@ -74,6 +75,7 @@ def cosegment(
     project_shapes: bool = True,
     embedding_columns: int | None = None,
     over_clustering: float = 1.0,
+    mirror_weight: float = 0.0,
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -101,6 +103,9 @@ def cosegment(
         chairs' (69 -> 54), so it is not the default (README).
     over_clustering : "njw": k-means into round(over_clustering · K) clusters, then the most
         associated ones merged until K are left (``merge_clusters``); 1: plain k-means.
+    mirror_weight : weight of the links between each segment and its mirror image's segments, on
+        shapes symmetric about a plane of the normalised frame (``mirror_partners``); 0: none,
+        the paper's affinity.
 
     Returns
     -------
@@ -114,7 +119,9 @@ def cosegment(
     for s, (p, seg) in enumerate(zip(points, segments)):
         if np.asarray(p).shape[0] != np.asarray(seg).shape[0]:
             raise InputError(f"shape {s}: {np.asarray(p).shape[0]} points but {np.asarray(seg).shape[0]} segment ids")
-    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight)
+    mirrors = [mirror_partners(p) for p in points] if mirror_weight > 0 else None
+    block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight,
+                           mirrors=mirrors, mirror_weight=mirror_weight)
     T = int(block.offsets[-1])
     if num_parts is not None:
         K = int(num_parts)
