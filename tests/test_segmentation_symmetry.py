@@ -5,7 +5,7 @@ import pytest
 
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.affinity import block_affinity
-from genanalysis.segmentation.symmetry import mirror_block, mirror_partners
+from genanalysis.segmentation.symmetry import mirror_block, mirror_miss, mirror_partners, symmetry_axes
 from genanalysis.aaap.neighbors import knn_graph
 
 
@@ -18,8 +18,10 @@ def _half_and_mirror(seed=0, n=100):
 
 def test_the_plane_of_a_mirror_symmetric_set_is_found_with_exact_partners():
     P = _half_and_mirror()
-    partners = mirror_partners(P)
-    assert len(partners) == 1                            # x = 0 only: y and z are not symmetric here
+    miss = mirror_miss(P)
+    assert miss[0] == 0 and miss[1] > 1.5 and miss[2] > 1.5   # x = 0 only: y and z are not symmetric here
+    assert symmetry_axes([P, _half_and_mirror(seed=3)]) == [0]
+    partners = mirror_partners(P, [0])
     n = len(P) // 2
     np.testing.assert_array_equal(partners[0], np.concatenate([np.arange(n, 2 * n), np.arange(n)]))
 
@@ -27,14 +29,17 @@ def test_the_plane_of_a_mirror_symmetric_set_is_found_with_exact_partners():
 def test_a_box_grid_has_three_planes_and_an_asymmetric_set_none():
     u = np.linspace(-1.0, 1.0, 5)
     box = np.stack(np.meshgrid(u, 0.5 * u, 0.2 * u, indexing="ij"), axis=-1).reshape(-1, 3)
-    planes = mirror_partners(box)
-    assert len(planes) == 3
+    assert symmetry_axes([box]) == [0, 1, 2]
+    planes = mirror_partners(box, [0, 1, 2])
     for axis, index in enumerate(planes):
         mirrored = box.copy()
         mirrored[:, axis] *= -1
         np.testing.assert_allclose(box[index], mirrored)
     rng = np.random.default_rng(1)
-    assert mirror_partners(rng.uniform([0.1, 0.1, 0.1], [1.0, 1.0, 1.0], size=(200, 3))) == []
+    lopsided = rng.uniform([0.1, 0.1, 0.1], [1.0, 1.0, 1.0], size=(200, 3))
+    assert symmetry_axes([lopsided]) == [] and symmetry_axes([]) == []
+    # the collection decides: one asymmetric shape among symmetric ones keeps the plane
+    assert symmetry_axes([_half_and_mirror(seed=s) for s in range(3)] + [lopsided]) == [0]
 
 
 def test_the_mirror_block_counts_partner_pairs_by_hand():
@@ -54,26 +59,27 @@ def test_the_mirror_block_counts_partner_pairs_by_hand():
 
 def test_mirror_links_add_to_the_diagonal_block_only_with_a_weight():
     P = _half_and_mirror()
-    assert len(mirror_partners(P)) == 1
+    mirrors = mirror_partners(P, symmetry_axes([P]))
+    assert len(mirrors) == 1
     seg = (P[:, 0] > 0).astype(np.int64) + 2 * (P[:, 1] > 0.15)   # 4 segments: side x band
     D = np.linalg.norm(P[:, None] - P[None], axis=2)
     graph = knn_graph(P, 8)
     paper = block_affinity([D], [seg], [graph], {})
-    same = block_affinity([D], [seg], [graph], {}, mirrors=[mirror_partners(P)], mirror_weight=0.0)
-    linked = block_affinity([D], [seg], [graph], {}, mirrors=[mirror_partners(P)], mirror_weight=0.7)
+    same = block_affinity([D], [seg], [graph], {}, mirrors=[mirrors], mirror_weight=0.0)
+    linked = block_affinity([D], [seg], [graph], {}, mirrors=[mirrors], mirror_weight=0.7)
     np.testing.assert_allclose(same.W.toarray(), paper.W.toarray())
     added = linked.W.toarray() - paper.W.toarray()
-    np.testing.assert_allclose(added, 0.7 * mirror_block(mirror_partners(P), seg, 4))
+    np.testing.assert_allclose(added, 0.7 * mirror_block(mirrors, seg, 4))
     assert added[0, 1] > 0 and added[2, 3] > 0 and added[0, 2] == 0   # a side's image is the other side
 
 
 def test_bad_inputs_are_refused():
     with pytest.raises(InputError, match="points"):
-        mirror_partners(np.zeros((5, 2)))
+        mirror_miss(np.zeros((5, 2)))
     with pytest.raises(InputError, match="points"):
-        mirror_partners(np.array([[0.0, 0.0, np.nan], [1.0, 0.0, 0.0]]))
+        mirror_miss(np.array([[0.0, 0.0, np.nan], [1.0, 0.0, 0.0]]))
     with pytest.raises(ConfigError, match="tol"):
-        mirror_partners(_half_and_mirror(), tol=0.0)
+        symmetry_axes([_half_and_mirror()], tol=0.0)
     P = _half_and_mirror(n=10)
     D = np.zeros((20, 20))
     seg = np.zeros(20, np.int64)

@@ -323,8 +323,9 @@ class SegmentConfig:
     """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
     mesh's concave creases (0: no graph cut)."""
     mirror_weight: float = 0.0
-    """Weight of the within-shape links from each segment to its mirror image's segments, on shapes
-    symmetric about a plane x, y or z = 0 of the normalised frame (0: none, the paper's affinity)."""
+    """Weight of the within-shape links from each segment to its mirror image's segments, across the
+    collection's planes of mirror symmetry among x, y, z = 0 of the normalised frame (0: none, the
+    paper's affinity)."""
 
 
 @dataclass

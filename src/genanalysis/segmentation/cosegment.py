@@ -20,7 +20,7 @@ import scipy.sparse
 
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.affinity import Correspondence, block_affinity
-from genanalysis.segmentation.symmetry import mirror_partners
+from genanalysis.segmentation.symmetry import mirror_partners, symmetry_axes
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.segmentation.spectral import (
     choose_num_parts,
@@ -104,7 +104,7 @@ def cosegment(
     over_clustering : "njw": k-means into round(over_clustering · K) clusters, then the most
         associated ones merged until K are left (``merge_clusters``); 1: plain k-means.
     mirror_weight : weight of the links between each segment and its mirror image's segments, on
-        shapes symmetric about a plane of the normalised frame (``mirror_partners``); 0: none,
+        the collection's planes of mirror symmetry (``symmetry_axes``); 0: none,
         the paper's affinity.
 
     Returns
@@ -119,7 +119,10 @@ def cosegment(
     for s, (p, seg) in enumerate(zip(points, segments)):
         if np.asarray(p).shape[0] != np.asarray(seg).shape[0]:
             raise InputError(f"shape {s}: {np.asarray(p).shape[0]} points but {np.asarray(seg).shape[0]} segment ids")
-    mirrors = [mirror_partners(p) for p in points] if mirror_weight > 0 else None
+    mirrors = None
+    if mirror_weight > 0:
+        axes = symmetry_axes(points)
+        mirrors = [mirror_partners(p, axes) for p in points]
     block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight,
                            mirrors=mirrors, mirror_weight=mirror_weight)
     T = int(block.offsets[-1])

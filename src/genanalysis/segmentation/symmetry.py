@@ -4,49 +4,62 @@ Man-made shapes are mostly symmetric about a plane (a chair's left and right leg
 airplane's two wings). The Stage II distance D does not know it: a field that widens the
 shape moves the two sides apart, so the two legs of a chair are far in D and the normalised
 cut may part them before it isolates a small part. Linking each sample to its mirror image
-tells Stage IV that both sides are one part.
+tells Stage IV that both sides are one part. The planes are those of the collection (its
+shapes are taken to be consistently oriented, as the common frame is): a shape whose
+reconstruction is a little asymmetric is still linked across the collection's plane.
 """
 
 from __future__ import annotations
+
+from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from genanalysis.errors import ConfigError, InputError
 
+_FLIP = np.array([[-1.0, 1.0, 1.0], [1.0, -1.0, 1.0], [1.0, 1.0, -1.0]])
 
-def mirror_partners(points: np.ndarray, tol: float = 1.0) -> list[np.ndarray]:
-    """The sample nearest each sample's mirror image, for every symmetry plane of the samples.
 
-    The planes tried are x = 0, y = 0 and z = 0 of the normalised frame (its origin is the
-    bounding-box centre, which a mirror-symmetric shape's plane passes through). A plane counts
-    when the mirrored samples lie on average within ``tol`` times the mean sample spacing (the
-    distance from a sample to its nearest other sample) of the samples.
+def mirror_miss(points: np.ndarray) -> np.ndarray:
+    """How far the samples are from mirror-symmetric about x = 0, y = 0 and z = 0.
 
     Parameters
     ----------
-    points : (n, 3) float array, n >= 2, normalised frame.
-    tol : float > 0.
+    points : (n, 3) float array, n >= 2, normalised frame (its origin is the bounding-box
+        centre, which a mirror-symmetric shape's plane passes through).
 
     Returns
     -------
-    list of (n,) int64 arrays, one per symmetry plane found (0 to 3), in x, y, z order.
+    (3,) float64: per plane, the mean distance from a mirrored sample to its nearest sample over
+    the mean sample spacing (distance from a sample to its nearest other sample). Random samples
+    of a symmetric surface give about 1 (the mirror image of a sample is another random point of
+    the surface); the planes of no symmetry give 2 and more on the shapes measured.
     """
     P = np.asarray(points, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
         raise InputError(f"points must be a finite (n, 3) array with n >= 2, got shape {P.shape}")
+    tree = cKDTree(P)
+    spacing = max(float(np.mean(tree.query(P, 2)[0][:, 1])), 1e-300)
+    return np.array([np.mean(tree.query(P * _FLIP[axis])[0]) / spacing for axis in range(3)])
+
+
+def symmetry_axes(shapes: Sequence[np.ndarray], tol: float = 1.5) -> list[int]:
+    """The mirror planes of a consistently oriented collection: the axes (0, 1, 2 for x, y, z)
+    whose ``mirror_miss``, the median over the shapes, is at most ``tol``."""
     if not tol > 0:
         raise ConfigError(f"tol = {tol} must be > 0")
+    if not len(shapes):
+        return []
+    miss = np.median(np.stack([mirror_miss(p) for p in shapes]), axis=0)
+    return [axis for axis in range(3) if miss[axis] <= tol]
+
+
+def mirror_partners(points: np.ndarray, axes: Sequence[int]) -> list[np.ndarray]:
+    """Per axis of ``axes``, the (n,) int64 index of the sample nearest each sample's mirror image."""
+    P = np.asarray(points, dtype=np.float64)
     tree = cKDTree(P)
-    spacing = float(np.mean(tree.query(P, 2)[0][:, 1]))
-    partners = []
-    for axis in range(3):
-        mirrored = P.copy()
-        mirrored[:, axis] *= -1.0
-        dist, index = tree.query(mirrored)
-        if float(np.mean(dist)) <= tol * spacing:
-            partners.append(index.astype(np.int64))
-    return partners
+    return [tree.query(P * _FLIP[axis])[1].astype(np.int64) for axis in axes]
 
 
 def mirror_block(partners: list[np.ndarray], segments: np.ndarray, num_segments: int) -> np.ndarray:
