@@ -88,3 +88,18 @@ def test_bad_inputs_are_refused():
         block_affinity([D], [seg], [knn_graph(P, 4)], {}, mirrors=[[]], mirror_weight=-1.0)
     with pytest.raises(InputError, match="mirrors"):
         block_affinity([D], [seg], [knn_graph(P, 4)], {}, mirrors=[], mirror_weight=1.0)
+
+
+def test_a_one_sided_part_gets_no_partner_and_no_link():
+    P = _half_and_mirror()
+    rng = np.random.default_rng(5)
+    handle = rng.uniform([0.8, 0.0, 0.0], [1.0, 0.2, 0.2], size=(20, 3))   # on the +x side only
+    Q = np.concatenate([P, handle])
+    assert symmetry_axes([Q, P]) == [0]
+    (partners,) = mirror_partners(Q, [0])
+    n = len(P) // 2
+    np.testing.assert_array_equal(partners[:len(P)], np.concatenate([np.arange(n, 2 * n), np.arange(n)]))
+    assert np.all(partners[len(P):] == -1)
+    seg = np.concatenate([(P[:, 0] > 0).astype(np.int64), np.full(20, 2)])
+    B = mirror_block([partners], seg, 3)
+    assert B[0, 1] == pytest.approx(1.0) and B[0, 2] == 0 and B[1, 2] == 0

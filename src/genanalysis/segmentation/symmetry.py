@@ -55,18 +55,26 @@ def symmetry_axes(shapes: Sequence[np.ndarray], tol: float = 1.5) -> list[int]:
     return [axis for axis in range(3) if miss[axis] <= tol]
 
 
-def mirror_partners(points: np.ndarray, axes: Sequence[int]) -> list[np.ndarray]:
-    """Per axis of ``axes``, the (n,) int64 index of the sample nearest each sample's mirror image."""
+def mirror_partners(points: np.ndarray, axes: Sequence[int], reach: float = 2.0) -> list[np.ndarray]:
+    """Per axis of ``axes``, the (n,) int64 index of the sample nearest each sample's mirror image,
+    or -1 where that image lies farther than ``reach`` times the mean sample spacing from every
+    sample (the shape is not symmetric there: a vase's single handle, a chair's one arm)."""
     P = np.asarray(points, dtype=np.float64)
     tree = cKDTree(P)
-    return [tree.query(P * _FLIP[axis])[1].astype(np.int64) for axis in axes]
+    spacing = float(np.mean(tree.query(P, 2)[0][:, 1]))
+    partners = []
+    for axis in axes:
+        dist, index = tree.query(P * _FLIP[axis])
+        partners.append(np.where(dist <= reach * spacing, index, -1).astype(np.int64))
+    return partners
 
 
 def mirror_block(partners: list[np.ndarray], segments: np.ndarray, num_segments: int) -> np.ndarray:
     """Links between the segments of one shape through mirror partners.
 
     B(s, s') = Σ_planes |{i ∈ s : partner(i) ∈ s'}| / max(|s|, |s'|), symmetrised, zero diagonal:
-    the form of Stage IV's cross-shape blocks, with the mirror image as the other shape.
+    the form of Stage IV's cross-shape blocks, with the mirror image as the other shape (samples
+    without a partner, -1, add nothing).
 
     Parameters
     ----------
@@ -81,7 +89,9 @@ def mirror_block(partners: list[np.ndarray], segments: np.ndarray, num_segments:
     m = int(num_segments)
     count = np.zeros((m, m))
     for index in partners:
-        np.add.at(count, (seg, seg[index]), 1.0)
+        index = np.asarray(index, np.int64)
+        has = index >= 0
+        np.add.at(count, (seg[has], seg[index[has]]), 1.0)
     count = 0.5 * (count + count.T)
     size = np.bincount(seg, minlength=m).astype(np.float64)
     block = count / np.maximum(np.maximum.outer(size, size), 1.0)
