@@ -103,3 +103,19 @@ def test_a_one_sided_part_gets_no_partner_and_no_link():
     seg = np.concatenate([(P[:, 0] > 0).astype(np.int64), np.full(20, 2)])
     B = mirror_block([partners], seg, 3)
     assert B[0, 1] == pytest.approx(1.0) and B[0, 2] == 0 and B[1, 2] == 0
+
+
+def test_cosegment_adds_the_collections_mirror_links():
+    from genanalysis.segmentation.cosegment import cosegment
+    P = _half_and_mirror()
+    seg = (P[:, 0] > 0).astype(np.int64) + 2 * (P[:, 1] > 0.15)
+    D = np.linalg.norm(P[:, None] - P[None], axis=2)
+    ident = (np.arange(len(P)), np.ones(len(P)))
+    args = ([D, D], [seg, seg], [P, P], {(0, 1): ident, (1, 0): ident})
+    plain = cosegment(*args, num_parts=2, k=8)
+    linked = cosegment(*args, num_parts=2, k=8, mirror_weight=0.5)
+    block = 0.5 * mirror_block(mirror_partners(P, [0]), seg, 4)
+    added = (linked.affinity - plain.affinity).toarray()
+    np.testing.assert_allclose(added[:4, :4], block)
+    np.testing.assert_allclose(added[4:, 4:], block)
+    np.testing.assert_allclose(added[:4, 4:], 0)
