@@ -8,10 +8,10 @@ cpu --set train.seed=S`` (seed 0 is the README command itself; a finished worksp
 with the time its run took, from DIR/seed_S/seconds.txt), then the co-segmentation ladder of the
 workspace. ``--family`` runs another built-in family of 12 and ``--set`` adds settings to every
 run (one folder per family and setting: the study of the regulariser's weight in the README is
-this script per family and weight). Prints one row per seed and the min–max range of every figure: run time, Chamfer-L2,
-co-seg vote mIoU at automatic K with that K, correspondence error beside frame-nn's, how often
-ours is the closer point, the confident fractions on shared / absent parts, and the ladder's
-rungs (samples, over-segments, Stage IV on oracle / frame-nn / our matches at the true K, the
+this script per family and weight). Prints one row per seed and the min–max range of every
+figure: run time, Chamfer-L2, co-seg vote mIoU at automatic K with that K, correspondence error
+beside frame-nn's and their ratio, how often ours is the closer point, the confident fractions
+on shared / absent parts, and the ladder's rungs (samples, over-segments, Stage IV on oracle / frame-nn / our matches at the true K, the
 trivial k-means of face positions).
 
 ``--threads`` sets OMP_NUM_THREADS for the runs. At a fixed thread count a run repeats to the

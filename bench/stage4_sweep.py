@@ -33,7 +33,7 @@ def sweep(path: str, grid: list[list[str]], seeds: list[int]) -> None:
     ceiling = 100 * col.score([segment_majority(s, t) for s, t in zip(col.segments, col.truth)])["mean"]
     trivial = 100 * col.score_elements(kmeans_baseline(col.elements, col.num_parts))["mean"]
     print(f"\n{path}: true K {col.num_parts}, over-segments {ceiling:.1f}, trivial {trivial:.1f}")
-    cols = [f"{name} {'K' if K else 'auto'}" for name in ("oracle", "ours") for K in (1, None)]
+    cols = ["oracle K", "oracle auto", "ours K", "ours auto"]
     print(f"{'setting':44s} " + "  ".join(f"{c:>16s}" for c in cols))
     for combo in itertools.product(*grid):
         cfg = apply_overrides(base, list(combo))

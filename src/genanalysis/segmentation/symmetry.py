@@ -21,6 +21,17 @@ from genanalysis.errors import ConfigError, InputError
 _FLIP = np.array([[-1.0, 1.0, 1.0], [1.0, -1.0, 1.0], [1.0, 1.0, -1.0]])
 
 
+def _mirror_queries(points: np.ndarray, axes: Sequence[int]) -> tuple[float, list[tuple[np.ndarray, np.ndarray]]]:
+    """The mean sample spacing (distance to the nearest other sample) and, per axis, the distance
+    and index of the sample nearest each sample's mirror image across that axis's plane."""
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
+        raise InputError(f"points must be a finite (n, 3) array with n >= 2, got shape {P.shape}")
+    tree = cKDTree(P)
+    spacing = max(float(np.mean(tree.query(P, 2)[0][:, 1])), 1e-300)
+    return spacing, [tree.query(P * _FLIP[axis]) for axis in axes]
+
+
 def mirror_miss(points: np.ndarray) -> np.ndarray:
     """How far the samples are from mirror-symmetric about x = 0, y = 0 and z = 0.
 
@@ -36,12 +47,8 @@ def mirror_miss(points: np.ndarray) -> np.ndarray:
     of a symmetric surface give about 1 (the mirror image of a sample is another random point of
     the surface); the planes of no symmetry give 2 and more on the shapes measured.
     """
-    P = np.asarray(points, dtype=np.float64)
-    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
-        raise InputError(f"points must be a finite (n, 3) array with n >= 2, got shape {P.shape}")
-    tree = cKDTree(P)
-    spacing = max(float(np.mean(tree.query(P, 2)[0][:, 1])), 1e-300)
-    return np.array([np.mean(tree.query(P * _FLIP[axis])[0]) / spacing for axis in range(3)])
+    spacing, mirrored = _mirror_queries(points, range(3))
+    return np.array([np.mean(dist) / spacing for dist, _ in mirrored])
 
 
 def symmetry_axes(shapes: Sequence[np.ndarray], tol: float = 1.5) -> list[int]:
@@ -59,14 +66,8 @@ def mirror_partners(points: np.ndarray, axes: Sequence[int], reach: float = 2.0)
     """Per axis of ``axes``, the (n,) int64 index of the sample nearest each sample's mirror image,
     or -1 where that image lies farther than ``reach`` times the mean sample spacing from every
     sample (the shape is not symmetric there: a vase's single handle, a chair's one arm)."""
-    P = np.asarray(points, dtype=np.float64)
-    tree = cKDTree(P)
-    spacing = float(np.mean(tree.query(P, 2)[0][:, 1]))
-    partners = []
-    for axis in axes:
-        dist, index = tree.query(P * _FLIP[axis])
-        partners.append(np.where(dist <= reach * spacing, index, -1).astype(np.int64))
-    return partners
+    spacing, mirrored = _mirror_queries(points, axes)
+    return [np.where(dist <= reach * spacing, index, -1).astype(np.int64) for dist, index in mirrored]
 
 
 def mirror_block(partners: list[np.ndarray], segments: np.ndarray, num_segments: int) -> np.ndarray:
