@@ -51,6 +51,8 @@ def test_a_translation_is_kept_exactly_and_an_outlier_is_mended(pair):
     expected = np.full(len(A), 0.5)
     expected[60] = 0.25
     np.testing.assert_allclose(agree["weight"], expected)
+    np.testing.assert_allclose(agree["frame_distance"], H)           # the distances the weight is made of
+    np.testing.assert_allclose(agree["agreement"], np.where(np.arange(len(A)) == 60, 0.3, 0.0), atol=1e-12)
     np.testing.assert_allclose(agree["target_points"], out["target_points"])
 
 

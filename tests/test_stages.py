@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -521,3 +522,30 @@ def test_reconstructions_are_redone_when_their_code_or_settings_change_only(ws, 
     again = reconstruct_stage(cws, apply_overrides(_cfg(), [f"reconstruct.resolution={_cfg().reconstruct.resolution + 8}"]))
     assert sorted(again.done) == sorted(ids)
     assert json.loads(cws.reconstruction_meta(ids[0]).read_text())["resolution"] == _cfg().reconstruct.resolution + 8
+
+
+def test_collection_confidence_scale_uses_the_medians_over_stage3_pairs(ws, tmp_path):
+    from genanalysis.matching.stage import collection_distances, read_correspondence
+
+    names = {p.stem for p in ws.matches_dir.glob("*.npz")}
+    a, b = next(n.split("__") for n in sorted(names) if "__".join(n.split("__")[::-1]) in names)
+    absolute = MatchConfig(correspondence="consistent", agreement_distance=0.2)
+    scaled = dataclasses.replace(absolute, confidence_scale="collection", confidence_distance=4.0, agreement_distance=3.0)
+    reads = [read_correspondence(ws, *n.split("__"), absolute) for n in sorted(names)
+             if match_purpose(ws.matches_dir / f"{n}.npz") == "match"]
+    d = np.median(np.concatenate([r["frame_distance"] for r in reads]))
+    e = np.median(np.concatenate([r["agreement"] for r in reads]))
+    assert collection_distances(ws, scaled) == pytest.approx((d, e), rel=1e-12)
+    one, other = read_correspondence(ws, a, b, absolute), read_correspondence(ws, a, b, scaled)
+    np.testing.assert_allclose(one["weight"], 2.0 ** -((one["frame_distance"] / 0.1) ** 2 + (one["agreement"] / 0.2) ** 2))
+    np.testing.assert_allclose(other["weight"],
+                               2.0 ** -((one["frame_distance"] / (4 * d)) ** 2 + (one["agreement"] / (3 * e)) ** 2))
+    np.testing.assert_array_equal(other["target_points"], one["target_points"])
+    # a workspace without Stage III's pairs names what is missing
+    cws = _copy(ws, tmp_path)
+    for p in cws.matches_dir.glob("*.npz"):
+        p.unlink()
+    for pair in ((a, b), (b, a)):  # the pair itself kept, made for a transfer only
+        np.savez(cws.match(*pair), **(dict(np.load(ws.match(*pair))) | {"purpose": np.array("transfer")}))
+    with pytest.raises(WorkspaceError, match="no Stage III pair to scale the confidence by"):
+        read_correspondence(cws, a, b, scaled)

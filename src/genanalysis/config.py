@@ -279,6 +279,11 @@ class MatchConfig:
     agreement_distance: float = 0.0
     """"consistent": distance between the read point and Stage III's own point (normalised frame) at
     which the confidence halves again (0: the frame distance alone)."""
+    confidence_scale: Literal["absolute", "collection"] = "absolute"
+    """"consistent": ``confidence_distance`` and ``agreement_distance`` are normalised-frame lengths
+    ("absolute") or multiples of the medians of the two distances over Stage III's pairs of the
+    collection ("collection": the confidence then adapts to how far apart the collection's shapes
+    lie in the common frame; README)."""
 
 
 @dataclass
@@ -302,6 +307,9 @@ class SegmentConfig:
     collection measured (README) is the one after K = 2, a split of a shape's top from its bottom; 3
     keeps that split from being taken as the part count (2: the eigengap over every K; max_parts wins
     when smaller)."""
+    num_parts_rule: Literal["eigengap", "typical-shape"] = "eigengap"
+    """"njw", num_parts None: K at the largest spectral gap ("eigengap"), or that K lowered to the
+    largest K whose clustering gives the median shape all K parts ("typical-shape", README)."""
     clustering: Literal["njw", "fps-gmm"] = "njw"
     """"njw": unit-length embedding rows, k-means, K by the eigengap; "fps-gmm": DESIGN §8.3 as written."""
     project_shapes: bool = True
@@ -342,6 +350,11 @@ class TransferConfig:
     """Softmax temperature of the votes, softmax(-tau d), d in the normalised frame (PDC: 3)."""
     run_missing: bool = True
     """Run Stage III for (source, target) pairs without a match file; False: such a pair is an error."""
+    frame_fallback: float = 2.0
+    """Label and region transfer: a target input point or face farther than this many mean sample
+    spacings from every analysis sample of the target (surface its reconstruction lost) takes the
+    vote of the sources' input elements in the common frame (0: the carried samples decide
+    everywhere; README)."""
 
 
 @dataclass
@@ -457,7 +470,7 @@ _MAY_BE_ZERO = {"data.test_count", "regularizer.start_step", "train.kl_weight", 
                 "match.min_landed", "match.min_weight", "segment.cross_weight", "segment.input_smoothness",
                 "reconstruct.min_component_fraction", "data.max_ambiguous", "regularizer.mu_r", "regularizer.mu_s",
                 "match.round_trip_tol", "match.smoothing_passes", "match.agreement_distance",
-                "segment.mirror_weight"}
+                "segment.mirror_weight", "transfer.frame_fallback"}
 #: Fields that are fractions: at most 1.
 _FRACTIONS = {"match.min_landed", "match.min_weight", "reconstruct.min_component_fraction", "data.max_ambiguous",
               "train.lr_decay_factor"}

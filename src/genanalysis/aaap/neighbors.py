@@ -100,3 +100,8 @@ def knn_graph(points: np.ndarray, k: int = 10) -> scipy.sparse.csr_matrix:
     keep = rows != cols
     G = scipy.sparse.coo_matrix((np.ones(keep.sum(), dtype=bool), (rows[keep], cols[keep])), shape=(n, n)).tocsr()
     return (G + G.T).astype(bool).tocsr()
+
+
+def mean_spacing(tree: cKDTree) -> float:
+    """Mean distance from each of the tree's points to its nearest other point (>= 2 points)."""
+    return float(np.mean(tree.query(tree.data, 2)[0][:, 1]))

@@ -24,6 +24,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
+from genanalysis.aaap.neighbors import mean_spacing
 from genanalysis.errors import InputError
 
 Projector = Callable[[np.ndarray], np.ndarray]
@@ -119,7 +120,8 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     Returns
     -------
     dict with ``source_points``, ``target_points`` (n_a, 3) float64, ``nearest`` (n_a,) int64,
-    ``weight`` (n_a,) float64 in (0, 1] and ``replaced`` (n_a,) bool (the round trip missed).
+    ``weight`` (n_a,) float64 in (0, 1], ``replaced`` (n_a,) bool (the round trip missed), and
+    ``frame_distance`` (d) and ``agreement`` (e), (n_a,) float64 (:func:`frame_confidence`).
     """
     A = np.asarray(source_samples, np.float64)
     B = np.asarray(target_samples, np.float64)
@@ -127,7 +129,7 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     if len(A) == 0 or len(B) < 2:
         raise InputError(f"too few samples to match ({len(A)} source, {len(B)} target)")
     tree = cKDTree(B)
-    gap = max_gap * float(np.mean(tree.query(B, 2)[0][:, 1]))
+    gap = max_gap * mean_spacing(tree)
 
     def on_target(points: np.ndarray, otherwise: np.ndarray) -> np.ndarray:
         projected = np.asarray(project(points), np.float64)
@@ -145,9 +147,18 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     knn = cKDTree(A).query(A, min(int(neighbours), len(A)))[1].reshape(len(A), -1)
     for _ in range(int(passes)):
         points = on_target(A + np.median((points - A)[knn], axis=1), checked)
-    exponent = (np.linalg.norm(frame - A, axis=1) / confidence_distance) ** 2
-    if agreement_distance > 0:
-        stage3 = np.asarray(forward["target_points"], np.float64)
-        exponent += (np.linalg.norm(points - stage3, axis=1) / agreement_distance) ** 2
+    d = np.linalg.norm(frame - A, axis=1)
+    e = np.linalg.norm(points - np.asarray(forward["target_points"], np.float64), axis=1)
     return {"source_points": A, "target_points": points, "nearest": tree.query(points)[1].astype(np.int64),
-            "weight": np.exp2(-exponent), "replaced": replaced}
+            "weight": frame_confidence(d, e, confidence_distance, agreement_distance), "replaced": replaced,
+            "frame_distance": d, "agreement": e}
+
+
+def frame_confidence(frame_distance: np.ndarray, agreement: np.ndarray, confidence_distance: float,
+                     agreement_distance: float = 0.0) -> np.ndarray:
+    """2 ** -((d / confidence_distance) ** 2 + (e / agreement_distance) ** 2), the second term left out
+    when ``agreement_distance`` is 0; (n,) arrays d, e in, (n,) float64 in (0, 1] out."""
+    exponent = (np.asarray(frame_distance, np.float64) / confidence_distance) ** 2
+    if agreement_distance > 0:
+        exponent = exponent + (np.asarray(agreement, np.float64) / agreement_distance) ** 2
+    return np.exp2(-exponent)

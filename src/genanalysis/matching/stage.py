@@ -31,11 +31,12 @@ import torch
 from scipy.spatial import cKDTree
 
 from genanalysis import provenance
+from genanalysis.aaap.neighbors import mean_spacing
 from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import GenAnalysisError, InputError, WorkspaceError
 from genanalysis.io.mesh import read_triangles
-from genanalysis.matching.consistency import consistent_correspondence, round_trip_fallback
+from genanalysis.matching.consistency import consistent_correspondence, frame_confidence, round_trip_fallback
 from genanalysis.matching.propagate import match_shapes
 from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
 from genanalysis.model.device import resolve_device
@@ -110,7 +111,7 @@ def landed_points(points: np.ndarray, weight: np.ndarray, landed: np.ndarray, so
     """
     tree = cKDTree(target_samples)
     dist, nearest = tree.query(points)
-    spacing = float(np.mean(tree.query(target_samples, 2)[0][:, 1]))
+    spacing = mean_spacing(tree)
     lost = ~np.asarray(landed, bool) | (dist > factor * spacing)
     points = np.array(points, np.float64)
     nearest = nearest.astype(np.int64)
@@ -152,7 +153,7 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
 
 
 READ_TIME_SETTINGS = ("neighbours", "correspondence", "round_trip_tol", "smoothing_neighbours", "smoothing_passes",
-                      "confidence_distance", "agreement_distance")
+                      "confidence_distance", "agreement_distance", "confidence_scale")
 """``match.*`` settings that do not change a match file: which pairs, and how a match is read."""
 
 
@@ -233,13 +234,40 @@ def read_correspondence(ws: Workspace, source: str, target: str, match: MatchCon
     try:
         if mode == "round-trip":
             return round_trip_fallback(A, B, forward, backward, match.round_trip_tol)
-        return consistent_correspondence(A, B, forward, backward, _surface_projector(ws, target),
+        read = consistent_correspondence(A, B, forward, backward, _surface_projector(ws, target),
                                          tol=match.round_trip_tol, neighbours=match.smoothing_neighbours,
                                          passes=match.smoothing_passes,
                                          confidence_distance=match.confidence_distance,
                                          agreement_distance=match.agreement_distance)
     except InputError as err:
         raise WorkspaceError(f"{err.problem} (rerun `genanalysis match --force`)", ws.match(source, target)) from None
+    if match.confidence_scale == "collection":
+        d, e = collection_distances(ws, match)
+        read["weight"] = frame_confidence(read["frame_distance"], read["agreement"], match.confidence_distance * d,
+                                          match.agreement_distance * e)
+    return read
+
+
+_DISTANCES: dict[tuple, tuple[float, float]] = {}
+
+
+def collection_distances(ws: Workspace, match: MatchConfig) -> tuple[float, float]:
+    """Medians of the frame distance d and the agreement distance e (``consistent_correspondence``)
+    over every Stage III pair of the collection, read with ``match``'s settings; kept per process
+    until a match file changes. Raises WorkspaceError when the collection has no Stage III pair."""
+    ids = list(ws.records_by_id())
+    pairs = [(a, b) for a in ids for b in ids
+             if a != b and ws.match(a, b).exists() and match_purpose(ws.match(a, b)) == "match"]
+    if not pairs:
+        raise WorkspaceError("no Stage III pair to scale the confidence by (run `genanalysis match`)", ws.matches_dir)
+    # d and e do not depend on the confidence settings: one entry for every value of them
+    absolute = dataclasses.replace(match, confidence_scale="absolute", confidence_distance=1.0, agreement_distance=0.0)
+    key = (str(ws.root.resolve()), repr(absolute), tuple(ws.match(a, b).stat().st_mtime_ns for a, b in pairs))
+    if key not in _DISTANCES:
+        reads = [read_correspondence(ws, a, b, absolute) for a, b in pairs]
+        d, e = (float(np.median(np.concatenate([r[k] for r in reads]))) for k in ("frame_distance", "agreement"))
+        _DISTANCES[key] = max(d, 1e-9), max(e, 1e-9)
+    return _DISTANCES[key]
 
 
 def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, str]] | None = None,

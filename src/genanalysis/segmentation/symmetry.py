@@ -16,6 +16,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from genanalysis.aaap.neighbors import mean_spacing
 from genanalysis.errors import ConfigError, InputError
 
 _FLIP = np.array([[-1.0, 1.0, 1.0], [1.0, -1.0, 1.0], [1.0, 1.0, -1.0]])
@@ -28,7 +29,7 @@ def _mirror_queries(points: np.ndarray, axes: Sequence[int]) -> tuple[float, lis
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 2 or not np.all(np.isfinite(P)):
         raise InputError(f"points must be a finite (n, 3) array with n >= 2, got shape {P.shape}")
     tree = cKDTree(P)
-    spacing = max(float(np.mean(tree.query(P, 2)[0][:, 1])), 1e-300)
+    spacing = max(mean_spacing(tree), 1e-300)
     return spacing, [tree.query(P * _FLIP[axis]) for axis in axes]
 
 
