@@ -8,7 +8,8 @@ from genanalysis import testing
 from genanalysis.analysis import affine_fit_distance
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.errors import ConfigError, InputError
-from genanalysis.segmentation.spectral import SoftClusters, eigengap_num_parts, kmeans_parts, merge_clusters, normalize_rows
+from genanalysis.segmentation.spectral import (SoftClusters, eigengap_num_parts, kmeans_parts, merge_clusters,
+                                              normalize_rows, typical_shape_num_parts)
 from genanalysis.segmentation import (
     block_affinity,
     choose_num_parts,
@@ -277,3 +278,37 @@ def test_cosegment_over_clustering_is_k_means_then_merge(collection):
     res = cosegment(Ds, segs, pts, corr, num_parts=2, num_similar=2, over_clustering=2.0)
     want = merge_clusters(res.affinity, kmeans_parts(normalize_rows(res.embedding), 4, seed=0), 2).labels
     np.testing.assert_array_equal(np.concatenate(res.segment_labels), want)
+
+
+def test_typical_shape_rule_against_hand_counts():
+    offsets = np.array([0, 4, 8, 12, 16])
+    by_k = {  # labels of 4 shapes x 4 rows; distinct per shape: K=5: 4,4,3,3; K=4: 4,4,3,3; K=3: 3,3,3,2
+        5: [0, 1, 2, 3, 0, 1, 2, 4, 0, 1, 2, 2, 0, 3, 4, 4],
+        4: [0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 2, 0, 1, 3, 3],
+        3: [0, 1, 2, 2, 0, 1, 2, 2, 0, 1, 2, 0, 0, 1, 1, 1],
+        2: [0, 1, 0, 1, 0, 1, 0, 1, 0, 1, 0, 1, 0, 0, 0, 0],
+    }
+    asked = []
+
+    def cluster(K):
+        asked.append(K)
+        return SoftClusters(np.asarray(by_k[K]), np.eye(K)[by_k[K]])
+
+    K, result = typical_shape_num_parts(cluster, offsets, max_parts=5, min_parts=2)
+    assert K == 3 and asked == [5, 4, 3]  # the median shape holds 3 clusters at K = 3, 3.5 at K = 4
+    np.testing.assert_array_equal(result.labels, by_k[3])
+    asked.clear()
+    K, result = typical_shape_num_parts(cluster, offsets[[0, 4]], max_parts=5, min_parts=4)  # one shape of 16 rows
+    assert K == 5 and asked == [5]
+    asked.clear()
+    K, _ = typical_shape_num_parts(cluster, np.array([0, 4, 8, 12, 16]), max_parts=2, min_parts=3)
+    assert K == 2 and asked == [2]  # min_parts above max_parts: max_parts wins
+
+
+def test_cosegment_typical_shape_rule_counts_the_two_boxes(collection):
+    shapes, Ds, segs, corr = collection
+    pts = [s[0] for s in shapes]
+    res = cosegment(Ds, segs, pts, corr, num_similar=2, num_parts_rule="typical-shape")  # uncapped by the eigengap: 10 slices
+    assert res.num_parts == 2
+    with pytest.raises(ConfigError, match="num_parts_rule = 'gap'"):
+        cosegment(Ds, segs, pts, corr, num_parts_rule="gap")

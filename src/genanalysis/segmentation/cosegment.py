@@ -32,9 +32,11 @@ from genanalysis.segmentation.spectral import (
     normalize_rows,
     soft_kmeans,
     spectral_embedding,
+    typical_shape_num_parts,
 )
 
 CLUSTERINGS = ("njw", "fps-gmm")
+NUM_PARTS_RULES = ("eigengap", "typical-shape")
 
 
 class CoSegmentation(NamedTuple):
@@ -76,6 +78,7 @@ def cosegment(
     embedding_columns: int | None = None,
     over_clustering: float = 1.0,
     mirror_weight: float = 0.0,
+    num_parts_rule: str = "eigengap",
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -106,6 +109,9 @@ def cosegment(
     mirror_weight : weight of the links between each segment and its mirror image's segments, on
         the collection's planes of mirror symmetry (``symmetry_axes``); 0: none,
         the paper's affinity.
+    num_parts_rule : "njw", num_parts None: "eigengap" (K at the largest spectral gap) or
+        "typical-shape" (the eigengap's K, lowered to the largest K whose clustering gives the
+        median shape all K parts, ``typical_shape_num_parts``).
 
     Returns
     -------
@@ -113,6 +119,8 @@ def cosegment(
     """
     if clustering not in CLUSTERINGS:
         raise ConfigError(f"clustering = {clustering!r}: choose one of {', '.join(CLUSTERINGS)}")
+    if num_parts_rule not in NUM_PARTS_RULES:
+        raise ConfigError(f"num_parts_rule = {num_parts_rule!r}: choose one of {', '.join(NUM_PARTS_RULES)}")
     if len(points) != len(distances):
         raise InputError("distances and points must list the same number of shapes")
     graphs = [knn_graph(p, k) for p in points]
@@ -139,14 +147,23 @@ def cosegment(
     X, lam = spectral_embedding(block.W, num_eigenvectors, groups=groups, return_eigenvalues=True)
     if clustering == "njw":
         scores = lam
-        if num_parts is None:
-            K = eigengap_num_parts(lam, max_parts, min_parts)
         if embedding_columns is not None and int(embedding_columns) < 1:
             raise ConfigError(f"embedding_columns = {embedding_columns} must be >= 1")
-        pieces = min(max(K, int(round(over_clustering * K))), T)
-        clusters = kmeans_parts(normalize_rows(X[:, :embedding_columns]), pieces, seed=seed)
-        if pieces > K:
-            clusters = merge_clusters(block.W, clusters, K)
+        rows = normalize_rows(X[:, :embedding_columns])
+
+        def cluster(K: int):
+            pieces = min(max(K, int(round(over_clustering * K))), T)
+            found = kmeans_parts(rows, pieces, seed=seed)
+            return merge_clusters(block.W, found, K) if pieces > K else found
+
+        if num_parts is not None:
+            clusters = cluster(K)
+        else:
+            K = eigengap_num_parts(lam, max_parts, min_parts)
+            if num_parts_rule == "typical-shape":
+                K, clusters = typical_shape_num_parts(cluster, block.offsets, K, min_parts)
+            else:
+                clusters = cluster(K)
     else:
         if num_parts is None:
             centres, scores = fps_radii(X, min(int(max_parts), T))

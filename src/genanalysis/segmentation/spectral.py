@@ -10,8 +10,10 @@ Default clustering (``clustering="njw"`` in ``cosegment``, a departure from DESI
 §8.3): the embedding is taken orthogonal to the per-shape constant functions
 (``spectral_embedding(groups=...)``), its rows are scaled to unit length (Ng, Jordan &
 Weiss 2002) and clustered by k-means with k-means++ restarts; K is where the spectrum
-jumps most (eigengap). On COSEG chairs §8.3 as written returned groups of similar
-shapes as parts (1.0-1.25 parts per 3-part chair at K = 3, README).
+jumps most (eigengap), lowered with ``num_parts_rule="typical-shape"`` to the largest K at
+which the median shape holds all K clusters (``typical_shape_num_parts``). On COSEG chairs
+§8.3 as written returned groups of similar shapes as parts (1.0-1.25 parts per 3-part chair
+at K = 3, README).
 """
 
 from __future__ import annotations
@@ -334,3 +336,32 @@ def eigengap_num_parts(eigenvalues: np.ndarray, max_parts: int, min_parts: int =
     low = min(max(int(min_parts), 2), top)
     gaps = lam[low:top + 1] - lam[low - 1:top]  # gaps[K - low] = λ_{K+1} − λ_K, K = low..top
     return int(np.argmax(gaps)) + low
+
+
+def typical_shape_num_parts(cluster, offsets: np.ndarray, max_parts: int, min_parts: int = 2) -> tuple[int, object]:
+    """The largest K in [min_parts, max_parts] whose clustering leaves the median shape with all K clusters.
+
+    A part of a consistent segmentation is something a typical shape has: past the part count,
+    the extra clusters split one part, or hold what only a few shapes have, and the median shape
+    shows fewer than K of them.
+
+    Parameters
+    ----------
+    cluster : K -> a clustering of the collection's rows (anything with ``.labels``, (T,) int).
+    offsets : (S + 1,) int row offsets of the shapes.
+    max_parts, min_parts : the range of K (min_parts clipped to [1, max_parts]).
+
+    Returns
+    -------
+    (K, cluster(K)); min_parts and its clustering when no K qualifies.
+    """
+    offsets = np.asarray(offsets, np.int64)
+    top = int(max_parts)
+    low = min(max(int(min_parts), 1), top)
+    for K in range(top, low, -1):
+        result = cluster(K)
+        labels = np.asarray(result.labels)
+        per_shape = [np.unique(labels[offsets[s]:offsets[s + 1]]).size for s in range(offsets.size - 1)]
+        if np.median(per_shape) >= K:
+            return K, result
+    return low, cluster(low)

@@ -112,7 +112,8 @@ def cosegment_options(cfg: Config) -> dict[str, Any]:
     return {"num_similar": sc.num_similar, "cross_weight": sc.cross_weight, "max_parts": sc.max_parts,
             "min_parts": sc.min_parts, "k": cfg.analysis.k, "clustering": sc.clustering,
             "project_shapes": sc.project_shapes, "embedding_columns": sc.embedding_columns,
-            "over_clustering": sc.over_clustering, "mirror_weight": sc.mirror_weight}
+            "over_clustering": sc.over_clustering, "mirror_weight": sc.mirror_weight,
+            "num_parts_rule": sc.num_parts_rule}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
