@@ -12,7 +12,7 @@ from genanalysis.cli import main
 from genanalysis.errors import ConfigError, InputError, WorkspaceError
 from genanalysis.evaluation.stage import evaluate_stage
 from genanalysis.segmentation.stage import read_input_shape
-from genanalysis.transfer.carry import carry_keypoints, carry_labels, carry_values, values_at_samples
+from genanalysis.transfer.carry import carry_keypoints, carry_labels, carry_values, uncovered, values_at_samples
 from genanalysis.transfer.stage import transfer_attribute, transfer_keypoints, transfer_labels
 from genanalysis.workspace import Workspace
 from test_stages import _cfg, ws  # noqa: F401  (the 3-chair procedural workspace fixture)
@@ -53,6 +53,16 @@ def test_carry_labels_identity_and_weights():
     assert -1 not in carry_labels(pts, np.where(labels == 1, -1, labels), pts)
     with pytest.raises(InputError, match="nothing votes"):
         carry_labels(pts, labels, pts, np.zeros(300))
+
+
+def test_uncovered_counts_sample_spacings():
+    h = 0.1
+    grid = np.stack(np.meshgrid(np.arange(6) * h, np.arange(6) * h, [0.0]), -1).reshape(-1, 3)  # spacing h
+    points = np.array([[0.25, 0.25, 1.5 * h], [0.25, 0.25, 2.5 * h], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(uncovered(points, grid, 2.0), [False, True, False])
+    np.testing.assert_array_equal(uncovered(points, grid, 1.0), [True, True, False])
+    with pytest.raises(InputError, match="at least 2 samples"):
+        uncovered(points, grid[:1])
 
 
 def test_carry_values_constant_and_linear():
@@ -131,18 +141,28 @@ def test_transfer_labels_to_itself_gives_the_source_labels(ws, tmp_path):
     (labels / f"{ids[0]}.txt").write_text("".join(f"{v}\n" for v in truth))
     cfg = _tcfg()
     cfg.transfer.k = 1
+    cfg.transfer.frame_fallback = 0.0  # the carried samples decide everywhere
     transfer_labels(cws, cfg, ids[0], labels, targets=[ids[0]])
     got = np.array(cws.transfer_labels(ids[0]).read_text().split(), dtype=np.int64)
     want = np.loadtxt(labels / f"{ids[0]}.txt", dtype=np.int64)
     # with k = 1 the identity gives exactly faces -> samples (closest face) -> faces (nearest sample)
     from genanalysis.analysis.stage import read_analysis
     from genanalysis.segmentation.stage import input_labels
-    from genanalysis.transfer.stage import source_sample_labels
+    from genanalysis.transfer.stage import element_points, source_sample_labels
 
     shape = read_input_shape(cws.read_shapes()[0])
     samples = read_analysis(cws, ids[0])["points"]
     np.testing.assert_array_equal(got, input_labels(shape, samples, source_sample_labels(cws, ids[0], shape, want)))
     assert np.mean(got == want) > 0.8  # 200 samples: a band of faces at each part boundary changes
+    # with the fallback, the faces the samples do not reach take the frame vote: the chair's own labels
+    cfg.transfer.frame_fallback = 1.0
+    transfer_labels(cws, cfg, ids[0], labels, targets=[ids[0]])
+    mixed = np.array(cws.transfer_labels(ids[0]).read_text().split(), dtype=np.int64)
+    far = uncovered(element_points(shape), samples, 1.0)
+    assert 0 < far.mean() < 1
+    np.testing.assert_array_equal(mixed[far], want[far])
+    np.testing.assert_array_equal(mixed[~far], got[~far])
+    cfg.transfer.frame_fallback = 2.0
     cfg.transfer.k = 10
     transfer_labels(cws, cfg, ids[0], labels, targets=[ids[0]])
     got = np.array(cws.transfer_labels(ids[0]).read_text().split(), dtype=np.int64)

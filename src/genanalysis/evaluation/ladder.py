@@ -43,6 +43,7 @@ from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.stage import (cosegment_options, input_labels, read_input_shape, shape_distance,
                                            stage4_matches, stored_oversegments)
+from genanalysis.transfer.stage import element_points
 from genanalysis.workspace import Workspace, load_arrays, read_json
 
 
@@ -191,7 +192,7 @@ class _Collection:
                 raise InputError(f"shape {shape_id!r} has no ground-truth labels", ws.shapes_json)
             a = read_analysis(ws, shape_id)
             is_mesh = shape.faces is not None and len(shape.faces) > 0
-            elements = shape.points[shape.faces].mean(axis=1) if is_mesh else shape.points
+            elements = element_points(shape)
             self.analyses.append(a)
             self.shapes.append(shape)
             self.elements.append(elements)

@@ -21,6 +21,10 @@ frame, "frame-nn"). Entries carry ``rows`` for a printed table.
   regions (``Shape.extra["regions"]``) read at its samples, carried and voted at the
   target's input points (:func:`~genanalysis.evaluation.region_transfer.transfer_regions_by_points`),
   IoU with the target's own regions.
+
+In label and region transfer, a target element that the target's analysis samples do not
+reach (``transfer.frame_fallback`` sample spacings; a thin part the reconstruction lost)
+takes the frame vote instead: the carried samples know nothing of it.
 """
 
 from __future__ import annotations
@@ -40,9 +44,9 @@ from genanalysis.io.keypointnet import read_annotations
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import to_frame
 from genanalysis.segmentation.stage import read_input_shape
-from genanalysis.transfer.carry import carry_labels, values_at_samples
-from genanalysis.transfer.stage import (carried, carry_keypoints_to, ensure_matches, is_mesh, parse_ids,
-    source_sample_labels, vote_target_labels)
+from genanalysis.transfer.carry import carry_labels, uncovered, values_at_samples
+from genanalysis.transfer.stage import (carried, carry_keypoints_to, element_points, ensure_matches, parse_ids,
+                                        source_sample_labels, vote_target_labels)
 from genanalysis.workspace import Workspace
 
 
@@ -97,13 +101,6 @@ def _frame_vote(cfg: Config, src_pts: list[np.ndarray], src_labels: list[np.ndar
                         cfg.transfer.tau)
 
 
-def _element_points(shape) -> np.ndarray:
-    """Input points, or face centroids for meshes (the elements labels are on)."""
-    if is_mesh(shape):
-        return shape.points[np.asarray(shape.faces, np.int64)].mean(axis=1)
-    return np.asarray(shape.points, np.float64)
-
-
 def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``label-transfer-pdc`` on the workspace's labelled, analysed shapes (see the module docstring)."""
     def labelled(shape):
@@ -119,17 +116,18 @@ def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[
             failed[cat] = f"category {cat}: {len(ids)} labelled shapes, need a source and a target"
             continue
         sample_labels = {s: source_sample_labels(ws, s, shapes[s], gt_labels[s]) for s in sources}
+        source_elements = {s: (element_points(shapes[s]), gt_labels[s]) for s in sources}
         failed_pairs = ensure_matches(ws, cfg, [(s, t) for t in targets for s in sources])
         gts, preds, base, done = [], [], [], []
         for t in tqdm(targets, desc=f"label transfer {cat}"):
             try:
-                pred, _ = vote_target_labels(ws, cfg, t, shapes[t], sample_labels, failed_pairs)
+                pred, _ = vote_target_labels(ws, cfg, t, shapes[t], sample_labels, failed_pairs, source_elements)
             except GenAnalysisError as err:
                 failed[t] = str(err)
                 continue
             keep = gt_labels[t] >= 0
-            frame = _frame_vote(cfg, [_element_points(shapes[s]) for s in sources], [gt_labels[s] for s in sources],
-                                _element_points(shapes[t]))
+            frame = _frame_vote(cfg, [source_elements[s][0] for s in sources], [source_elements[s][1] for s in sources],
+                                element_points(shapes[t]))
             gts.append(gt_labels[t][keep])
             preds.append(pred[keep])
             base.append(frame[keep])
@@ -260,11 +258,15 @@ def region_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any
                 samples = np.asarray(read_analysis(ws, a)["points"], np.float64)
                 src = values_at_samples(shapes[a].points, None, shapes[a].extra["regions"], samples, "points")
                 pred = transfer_regions_by_points(src, c.points, shapes[b].points, c.weight, tc.k, tc.tau)
+                # where b's samples never reach its points, the frame vote (below)
+                far = (uncovered(shapes[b].points, read_analysis(ws, b)["points"], tc.frame_fallback)
+                       if tc.frame_fallback > 0 else np.zeros(len(shapes[b].points), bool))
             except GenAnalysisError as err:
                 failed[f"{a}:{b}"] = str(err)
                 continue
             frame = transfer_regions_by_points(shapes[a].extra["regions"], shapes[a].points, shapes[b].points,
                                                None, tc.k, tc.tau)
+            pred = np.where(far[:, None], frame, pred)  # (P, 8) region memberships
             preds.append(pred)
             base.append(frame)
             gts.append(shapes[b].extra["regions"])

@@ -7,6 +7,11 @@ is first read at the source's samples (:func:`values_at_samples`); the samples t
 vote, from where they landed, for the target's points: each query point takes its
 k nearest carried samples with weights softmax(-tau d) times the match weight, as
 in PDC's label transfer (``evaluation.label_transfer.softmax_knn``).
+
+Where the target's analysis samples never reach its input surface (a thin part its
+reconstruction lost), the carried samples know nothing of it: :func:`uncovered` finds
+those elements, and the transfer gives them the vote of the sources' input elements in
+the common frame instead (``transfer.frame_fallback``).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from genanalysis.aaap.neighbors import mean_spacing
 from genanalysis.errors import InputError
 from genanalysis.transfer.vote import knn_vote_labels, softmax_knn
 
@@ -189,3 +195,22 @@ def carry_keypoints(keypoints: np.ndarray, sample_points: np.ndarray, carried_po
     points = kp + np.einsum("kj,kjd->kd", w, dst[idx] - src[idx])
     confidence = np.sum(inv * w_match[idx], axis=1)
     return CarriedKeypoints(points, confidence)
+
+
+def uncovered(points: np.ndarray, samples: np.ndarray, reach: float = 2.0) -> np.ndarray:
+    """Which points lie farther than ``reach`` mean sample spacings from every sample.
+
+    Parameters
+    ----------
+    points : (E, 3) query points (input points or face centroids), samples : (n, 3), n >= 2,
+        same frame; reach : > 0, in units of the samples' mean nearest-neighbour distance.
+
+    Returns
+    -------
+    (E,) bool.
+    """
+    S = np.asarray(samples, np.float64)
+    if len(S) < 2:
+        raise InputError(f"need at least 2 samples to measure their spacing, got {len(S)}")
+    tree = cKDTree(S)
+    return tree.query(np.asarray(points, np.float64))[0] > reach * mean_spacing(tree)

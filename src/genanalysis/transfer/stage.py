@@ -32,7 +32,7 @@ from genanalysis.matching.stage import match_stage, read_correspondence
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import from_frame, to_frame
 from genanalysis.segmentation.stage import input_labels, read_input_shape
-from genanalysis.transfer.carry import carry_keypoints, carry_labels, carry_values, values_at_samples
+from genanalysis.transfer.carry import carry_keypoints, carry_labels, carry_values, uncovered, values_at_samples
 from genanalysis.stage_report import StageReport
 from genanalysis.workspace import Workspace, atomic_save_npy, atomic_write_json, atomic_write_text
 
@@ -70,6 +70,13 @@ def is_mesh(shape) -> bool:
 def element_count(shape) -> tuple[str, int]:
     """("faces", F) for meshes, else ("points", P): the elements labels are given on."""
     return ("faces", len(shape.faces)) if is_mesh(shape) else ("points", len(shape.points))
+
+
+def element_points(shape) -> np.ndarray:
+    """(E, 3) input points, or face centroids for meshes: where the elements labels are given on lie."""
+    if is_mesh(shape):
+        return np.asarray(shape.points, np.float64)[np.asarray(shape.faces, np.int64)].mean(axis=1)
+    return np.asarray(shape.points, np.float64)
 
 
 def read_label_file(path: Path, count: int, what: str) -> np.ndarray:
@@ -137,7 +144,9 @@ def _source_samples(ws: Workspace, source: str, expected: int) -> np.ndarray:
 
 
 def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sample_labels: dict[str, np.ndarray],
-                       failed_pairs: dict[tuple[str, str], str]) -> tuple[np.ndarray, list[str]]:
+                       failed_pairs: dict[tuple[str, str], str],
+                       source_elements: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+                       ) -> tuple[np.ndarray, list[str]]:
     """Labels of the target's input elements from the pooled carried samples of every source.
 
     Parameters
@@ -145,6 +154,10 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
     target_shape : the target's input Shape in the normalised frame (``read_input_shape``).
     sample_labels : source id -> (n_s,) int label of each of its analysis samples.
     failed_pairs : from :func:`ensure_matches`; such sources are left out.
+    source_elements : source id -> (its input elements' points (E_s, 3), normalised frame, and
+        labels (E_s,) int, -1 unlabelled); with ``transfer.frame_fallback`` > 0, the target's
+        elements that its analysis samples do not reach (:func:`~genanalysis.transfer.carry.uncovered`)
+        take the vote of the used sources' elements in the common frame instead.
 
     Returns
     -------
@@ -170,8 +183,16 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
     samples = np.asarray(_analysis(ws, target)["points"], np.float64)
     tc = cfg.transfer
     sample_out = carry_labels(np.concatenate(pts), np.concatenate(labs), samples, np.concatenate(wts), tc.k, tc.tau)
-    return np.asarray(input_labels(target_shape, samples, sample_out, cfg.segment.input_mapping,
-                                   cfg.segment.input_smoothness), np.int64), used
+    out = np.asarray(input_labels(target_shape, samples, sample_out, cfg.segment.input_mapping,
+                                  cfg.segment.input_smoothness), np.int64)
+    if source_elements and tc.frame_fallback > 0:
+        query = element_points(target_shape)
+        far = uncovered(query, samples, tc.frame_fallback)
+        if far.any():
+            frame = [source_elements[s] for s in used]
+            out[far] = carry_labels(np.concatenate([p for p, _ in frame]), np.concatenate([lab for _, lab in frame]),
+                                    query[far], None, tc.k, tc.tau)
+    return out, used
 
 
 def source_sample_labels(ws: Workspace, source: str, shape, labels: np.ndarray) -> np.ndarray:
@@ -217,19 +238,20 @@ def transfer_labels(ws: Workspace | str | Path, cfg: Config, sources: str | list
     labels_dir = Path(labels_dir)
     if not labels_dir.is_dir():
         raise InputError("is not a folder of <id>.txt label files", labels_dir)
-    sample_labels = {}
+    sample_labels, source_elements = {}, {}
     for s in sources:
         shape = read_input_shape(records[s])
         kind, count = element_count(shape)
         labels = read_label_file(labels_dir / f"{s}.txt", count, f"source {s} ({kind[:-1]} labels)")
         sample_labels[s] = source_sample_labels(ws, s, shape, labels)
+        source_elements[s] = element_points(shape), labels
     tids = _targets(ws, records, sources, targets)
     failed_pairs = ensure_matches(ws, cfg, [(s, t) for t in tids for s in sources])
     report = StageReport("transfer-labels", details={"sources": sources, "out": str(ws.transfer_dir / "labels")})
     for t in tqdm(tids, desc="transfer labels"):
         try:
             shape = read_input_shape(records[t])
-            out, used = vote_target_labels(ws, cfg, t, shape, sample_labels, failed_pairs)
+            out, used = vote_target_labels(ws, cfg, t, shape, sample_labels, failed_pairs, source_elements)
         except GenAnalysisError as err:
             report.failed[t] = str(err)
             tqdm.write(f"genanalysis: no labels for {t}: {err}")
@@ -401,7 +423,7 @@ def transfer_attribute(ws: Workspace | str | Path, cfg: Config, source: str, val
             if on == "faces":
                 if not is_mesh(target):
                     raise InputError("per-face values need a mesh target; it is a point cloud", target.source)
-                query = target.points[np.asarray(target.faces, np.int64)].mean(axis=1)
+                query = element_points(target)
             else:
                 query = target.points
             if values.dtype.kind in "biu" and values.ndim == 1:
