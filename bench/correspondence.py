@@ -15,7 +15,10 @@ one on a shared part (area under the ROC curve, 0.5: no better than chance), ove
 matched both ways: ``frame`` (distance from the source sample to the target in the common
 frame, the consistent reading's confidence), ``round-trip`` (Stage III's round-trip miss),
 ``distortion`` (Stage III's weight, reversed), ``disagreement`` (distance between the consistent
-point and Stage III's) and ``frame+disagreement`` (the sum of their ranks).
+point and Stage III's) and ``frame+disagreement`` (the sum of their ranks). Then the ceiling of
+each cue as a confidence: with its threshold chosen, using the labels, to leave 80 % of the
+shared-part samples confident, the fraction of absent-part samples still confident
+(``absent@80``; for frame+disagreement, (d / confidence_distance)² + (e / a)² with the best a).
 """
 
 from __future__ import annotations
@@ -55,7 +58,16 @@ def cue_auc(ws: Workspace, match) -> dict[str, float]:
     y = c.pop("absent")
     out = {k: float(roc_auc_score(y, v)) for k, v in c.items()}
     out["frame+disagreement"] = float(roc_auc_score(y, rankdata(c["frame"]) + rankdata(c["disagreement"])))
-    return out | {"absent fraction": float(y.mean())}
+    # the ceiling of a threshold: chosen with the labels to leave 80 % of shared samples confident
+    ceiling = {f"absent@80 {k}": _absent_at_80(v, y) for k, v in c.items()}
+    best = min((_absent_at_80(c["frame"] + (c["disagreement"] / a) ** 2, y), a) for a in (0.05, 0.1, 0.15, 0.2, 0.3, 0.5))
+    ceiling[f"absent@80 frame+disagreement (a = {best[1]})"] = best[0]
+    return out | ceiling | {"absent fraction": float(y.mean())}
+
+
+def _absent_at_80(cue: np.ndarray, absent: np.ndarray) -> float:
+    """Fraction of absent-part samples below the cue value that 80 % of shared-part samples are below."""
+    return float(np.mean(cue[absent] <= np.quantile(cue[~absent], 0.8)))
 
 
 def main() -> None:

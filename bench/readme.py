@@ -11,8 +11,8 @@ run (one folder per family and setting: the study of the regulariser's weight in
 this script per family and weight). Prints one row per seed and the min–max range of every
 figure: run time, Chamfer-L2, co-seg vote mIoU at automatic K with that K, correspondence error
 beside frame-nn's and their ratio, how often ours is the closer point, the confident fractions
-on shared / absent parts, and the ladder's rungs (samples, over-segments, Stage IV on oracle / frame-nn / our matches at the true K, the
-trivial k-means of face positions).
+on shared / absent parts, and the ladder's rungs (samples, over-segments, Stage IV on oracle /
+frame-nn / our matches at the true K, the trivial k-means of face positions).
 
 ``--threads`` sets OMP_NUM_THREADS for the runs. At a fixed thread count a run repeats to the
 bit (same seed, same machine); another thread count sums in another order and gives other
