@@ -269,9 +269,13 @@ class MatchConfig:
     each point's confidence from its distance to the target in the common frame."""
     round_trip_tol: float = 0.1
     """"round-trip" / "consistent": largest round-trip miss kept (normalised frame)."""
-    smoothing_neighbours: int = 20
-    """"consistent": source samples whose median displacement moves each sample."""
-    smoothing_passes: int = 2
+    smoothing: Literal["affine", "median"] = "affine"
+    """"consistent": each smoothing pass moves a sample by the least-squares affine displacement
+    field of its ``smoothing_neighbours`` nearest source samples ("affine") or by their median
+    displacement ("median", the earlier default, with 20 neighbours and 2 passes; README)."""
+    smoothing_neighbours: int = 40
+    """"consistent": source samples whose displacements move each sample."""
+    smoothing_passes: int = 8
     """"consistent": smoothing passes (0: none)."""
     confidence_distance: float = 0.1
     """"consistent": distance from the source sample to the target surface (normalised frame) at

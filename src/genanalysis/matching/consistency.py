@@ -9,8 +9,10 @@ checks find and mend those points without ground truth (``match.correspondence``
   target sample in the common normalised frame) (:func:`round_trip_fallback`);
 - ``"consistent"`` (default): the same check, the replaced points taken to the closest point
   of the target surface, then the displacement field y - x smoothed over the source, by
-  taking at each sample the median displacement of its nearest source samples and projecting
-  the moved sample back onto the target surface, ``passes`` times; a move that would leave
+  moving each sample by the least-squares affine displacement field of its nearest source
+  samples (``smoother="affine"``, :func:`affine_smoothing`; the method's as-affine-as-possible
+  prior, read locally) or by their median displacement (``"median"``), and projecting the
+  moved sample back onto the target surface, ``passes`` times; a move that would leave
   the target surface keeps the point it had. The confidence of each correspondence is then
   how close its source sample lies to the target surface in the common frame
   (``2 ** -(d / confidence_distance) ** 2``): on aligned collections a part the target lacks
@@ -92,15 +94,18 @@ def round_trip_fallback(source_samples: np.ndarray, target_samples: np.ndarray, 
 def consistent_correspondence(source_samples: np.ndarray, target_samples: np.ndarray, forward: dict[str, np.ndarray],
                               backward: dict[str, np.ndarray] | None, project: Projector, tol: float = 0.1,
                               neighbours: int = 20, passes: int = 2, confidence_distance: float = 0.1,
-                              agreement_distance: float = 0.0, max_gap: float = 3.0) -> dict[str, np.ndarray]:
+                              agreement_distance: float = 0.0, max_gap: float = 3.0,
+                              smoother: str = "median") -> dict[str, np.ndarray]:
     """Stage III's match a -> b, checked by its round trip, smoothed, and given a frame confidence.
 
     1. Where the match back exists, a source sample whose round trip misses by more than
        ``tol`` takes the closest point of the target surface to it (``project``) instead.
-    2. ``passes`` times: each sample moves by the median displacement y - x of its
-       ``neighbours`` nearest source samples (itself included) and is projected onto the target
-       surface; a point that ends farther than ``max_gap`` times the target's mean sample
-       spacing from every target sample keeps its point of step 1.
+    2. ``passes`` times: each sample moves by the displacement its ``neighbours`` nearest
+       source samples (itself included) give it, their least-squares affine displacement field
+       (``smoother="affine"``, :func:`affine_smoothing`) or their median displacement y - x
+       (``"median"``), and is projected onto the target surface; a point that ends farther
+       than ``max_gap`` times the target's mean sample spacing from every target sample keeps
+       its point of step 1.
     3. weight = 2 ** -((d / confidence_distance) ** 2 + (e / agreement_distance) ** 2), d the
        distance from the source sample to the closest point of the target surface, e the distance
        between the point of step 2 and Stage III's own point (normalised frame; the second term is
@@ -115,7 +120,7 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
         b -> a (``nearest`` (n_b,)) or None (no round-trip check).
     project : closest point of the target surface, (m, 3) -> (m, 3).
     tol, confidence_distance : normalised-frame lengths (> 0); agreement_distance : >= 0 (0: off);
-    neighbours >= 1; passes >= 0.
+    neighbours >= 1; passes >= 0; smoother : "affine" or "median".
 
     Returns
     -------
@@ -126,6 +131,8 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     A = np.asarray(source_samples, np.float64)
     B = np.asarray(target_samples, np.float64)
     _check_pair(A, B, forward, backward)
+    if smoother not in ("affine", "median"):
+        raise InputError(f"smoother must be 'affine' or 'median', got {smoother!r}")
     if len(A) == 0 or len(B) < 2:
         raise InputError(f"too few samples to match ({len(A)} source, {len(B)} target)")
     tree = cKDTree(B)
@@ -146,12 +153,46 @@ def consistent_correspondence(source_samples: np.ndarray, target_samples: np.nda
     checked = points
     knn = cKDTree(A).query(A, min(int(neighbours), len(A)))[1].reshape(len(A), -1)
     for _ in range(int(passes)):
-        points = on_target(A + np.median((points - A)[knn], axis=1), checked)
+        moved = affine_smoothing(A, points, knn) if smoother == "affine" else A + np.median((points - A)[knn], axis=1)
+        points = on_target(moved, checked)
     d = np.linalg.norm(frame - A, axis=1)
     e = np.linalg.norm(points - np.asarray(forward["target_points"], np.float64), axis=1)
     return {"source_points": A, "target_points": points, "nearest": tree.query(points)[1].astype(np.int64),
             "weight": frame_confidence(d, e, confidence_distance, agreement_distance), "replaced": replaced,
             "frame_distance": d, "agreement": e}
+
+
+def affine_smoothing(source: np.ndarray, points: np.ndarray, neighbours: np.ndarray, ridge: float = 1e-3
+                     ) -> np.ndarray:
+    """Each source sample moved by the least-squares affine displacement field of its neighbours.
+
+    For sample i with neighbours N (a row of ``neighbours``), (G, c) minimise
+    sum_j |c + G^T (x_j - m) - u_j|^2 + ridge * tr(C) / 3 * |G|^2, with u_j = y_j - x_j, m the
+    neighbours' mean and C their scatter matrix (the ridge keeps flat or collinear neighbourhoods
+    solvable, pulling G towards a pure translation); the result is x_i + c + G^T (x_i - m). An
+    affine motion y = M x + t is reproduced exactly when ridge is 0.
+
+    Parameters
+    ----------
+    source : (n, 3) samples x; points : (n, 3) their current points y (same frame);
+    neighbours : (n, k) int indices into source (each row usually holds its own sample);
+    ridge : >= 0, relative to the neighbourhood's mean squared extent.
+
+    Returns
+    -------
+    (n, 3) float64 moved samples.
+    """
+    X = np.asarray(source, np.float64)
+    U = np.asarray(points, np.float64) - X
+    idx = np.asarray(neighbours, np.int64)
+    Xn, Un = X[idx], U[idx]                                   # (n, k, 3)
+    m, c = Xn.mean(axis=1), Un.mean(axis=1)
+    Xc, Uc = Xn - m[:, None], Un - c[:, None]
+    C = np.einsum("nki,nkj->nij", Xc, Xc)
+    lam = ridge * np.trace(C, axis1=1, axis2=2) / 3
+    # pinv: neighbours that all coincide (C = 0) give G = 0, a pure translation
+    G = np.linalg.pinv(C + lam[:, None, None] * np.eye(3)) @ np.einsum("nki,nkj->nij", Xc, Uc)
+    return X + c + np.einsum("ni,nij->nj", X - m, G)
 
 
 def frame_confidence(frame_distance: np.ndarray, agreement: np.ndarray, confidence_distance: float,

@@ -152,8 +152,8 @@ def match_pair(sdf, z_source: torch.Tensor, z_target: torch.Tensor, source: dict
             "landed_fraction": np.float64(landed.mean())}
 
 
-READ_TIME_SETTINGS = ("neighbours", "correspondence", "round_trip_tol", "smoothing_neighbours", "smoothing_passes",
-                      "confidence_distance", "agreement_distance", "confidence_scale")
+READ_TIME_SETTINGS = ("neighbours", "correspondence", "round_trip_tol", "smoothing", "smoothing_neighbours",
+                      "smoothing_passes", "confidence_distance", "agreement_distance", "confidence_scale")
 """``match.*`` settings that do not change a match file: which pairs, and how a match is read."""
 
 
@@ -236,7 +236,7 @@ def read_correspondence(ws: Workspace, source: str, target: str, match: MatchCon
             return round_trip_fallback(A, B, forward, backward, match.round_trip_tol)
         read = consistent_correspondence(A, B, forward, backward, _surface_projector(ws, target),
                                          tol=match.round_trip_tol, neighbours=match.smoothing_neighbours,
-                                         passes=match.smoothing_passes,
+                                         passes=match.smoothing_passes, smoother=match.smoothing,
                                          confidence_distance=match.confidence_distance,
                                          agreement_distance=match.agreement_distance)
     except InputError as err:
