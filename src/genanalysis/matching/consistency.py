@@ -176,7 +176,7 @@ def affine_smoothing(source: np.ndarray, points: np.ndarray, neighbours: np.ndar
     ----------
     source : (n, 3) samples x; points : (n, 3) their current points y (same frame);
     neighbours : (n, k) int indices into source (each row usually holds its own sample);
-    ridge : >= 0, relative to the neighbourhood's mean squared extent.
+    ridge : >= 0, in units of tr(C) / 3 (scale-free).
 
     Returns
     -------
