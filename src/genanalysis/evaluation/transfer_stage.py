@@ -44,9 +44,9 @@ from genanalysis.io.keypointnet import read_annotations
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import to_frame
 from genanalysis.segmentation.stage import read_input_shape
-from genanalysis.transfer.carry import carry_labels, uncovered, values_at_samples
-from genanalysis.transfer.stage import (carried, carry_keypoints_to, element_points, ensure_matches, parse_ids,
-                                        source_sample_labels, vote_target_labels)
+from genanalysis.transfer.carry import uncovered, values_at_samples
+from genanalysis.transfer.stage import (carried, carry_keypoints_to, element_points, ensure_matches, frame_vote,
+                                        parse_ids, source_sample_labels, vote_target_labels)
 from genanalysis.workspace import Workspace
 
 
@@ -96,11 +96,6 @@ def _category_means(cfg: Config, per_category: dict[str, dict], rows: list[dict]
     return {"mean": mean, "baseline": baseline}
 
 
-def _frame_vote(cfg: Config, src_pts: list[np.ndarray], src_labels: list[np.ndarray], query: np.ndarray) -> np.ndarray:
-    return carry_labels(np.concatenate(src_pts), np.concatenate(src_labels), query, None, cfg.transfer.k,
-                        cfg.transfer.tau)
-
-
 def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[str, Any]:
     """``label-transfer-pdc`` on the workspace's labelled, analysed shapes (see the module docstring)."""
     def labelled(shape):
@@ -126,8 +121,7 @@ def label_transfer_protocol(ws: Workspace, cfg: Config, gt: Any = None) -> dict[
                 failed[t] = str(err)
                 continue
             keep = gt_labels[t] >= 0
-            frame = _frame_vote(cfg, [source_elements[s][0] for s in sources], [source_elements[s][1] for s in sources],
-                                element_points(shapes[t]))
+            frame = frame_vote(cfg, [source_elements[s] for s in sources], element_points(shapes[t]))
             gts.append(gt_labels[t][keep])
             preds.append(pred[keep])
             base.append(frame[keep])

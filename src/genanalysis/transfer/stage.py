@@ -79,6 +79,13 @@ def element_points(shape) -> np.ndarray:
     return np.asarray(shape.points, np.float64)
 
 
+def frame_vote(cfg: Config, elements: list[tuple[np.ndarray, np.ndarray]], query: np.ndarray) -> np.ndarray:
+    """(Q,) int labels of ``query`` (Q, 3) voted by labelled elements in the common frame, no
+    correspondence: ``elements`` is a list of (points (E, 3), labels (E,) int, -1 unlabelled)."""
+    return carry_labels(np.concatenate([p for p, _ in elements]), np.concatenate([lab for _, lab in elements]),
+                        query, None, cfg.transfer.k, cfg.transfer.tau)
+
+
 def read_label_file(path: Path, count: int, what: str) -> np.ndarray:
     """Integers of a ``<id>.txt`` label file, checked to be ``count`` of them (InputError naming it)."""
     if not path.is_file():
@@ -189,9 +196,7 @@ def vote_target_labels(ws: Workspace, cfg: Config, target: str, target_shape, sa
         query = element_points(target_shape)
         far = uncovered(query, samples, tc.frame_fallback)
         if far.any():
-            frame = [source_elements[s] for s in used]
-            out[far] = carry_labels(np.concatenate([p for p, _ in frame]), np.concatenate([lab for _, lab in frame]),
-                                    query[far], None, tc.k, tc.tau)
+            out[far] = frame_vote(cfg, [source_elements[s] for s in used], query[far])
     return out, used
 
 
