@@ -172,6 +172,7 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
 def test_huge_learning_rate_stops_with_a_training_error(tmp_path):
     ws = make_workspace(tmp_path / "ws")
     cfg = tiny(steps=30, checkpoint_every=10, lr_net=1e6, lr_latent=1e6)
+    cfg.train.loss = "l2"  # the clamped L1's bounded values and gradients need far longer to diverge
     with pytest.raises(TrainingError, match="non-finite at step .*no checkpoint was written yet") as err:
         train_stage(ws, cfg)
     assert str(err.value).startswith(str(ws.checkpoints_dir))

@@ -25,10 +25,14 @@ class DataConfig:
 
     num_samples: int = 250_000
     """SDF samples per shape (near-surface + uniform)."""
-    near_fraction: float = 47 / 50
-    """Fraction of samples near the surface; the rest is uniform in [-1, 1]^3."""
-    noise_variances: tuple[float, float] = (0.005, 0.0005)
-    """Variances of the Gaussian offsets of the near-surface samples (equal halves)."""
+    near_fraction: float = 0.8
+    """Fraction of samples near the surface; the rest is uniform in [-1, 1]^3 (DeepSDF, the paper
+    preset: 47/50)."""
+    noise_variances: tuple[float, float] = (0.001, 0.0001)
+    """Variances of the Gaussian offsets of the near-surface samples (equal halves; DeepSDF, the
+    paper preset: 0.005 and 0.0005). Offsets this tight put samples on thin parts (limbs,
+    antennae, chair legs), the larger uniform share keeps the empty space free of spurious
+    surface (bench/stage1_sampling.py)."""
     num_surface: int = 30_000
     """Surface points (with normals) stored per shape."""
     margin: float = 1.03
@@ -143,8 +147,9 @@ class TrainConfig:
     """lambda_KL, weight of the latent prior term."""
     latent_prior: Literal["kl", "code"] = "kl"
     """"kl": KL(N(mu, diag var) of the batch's codes || N(0, I)); "code": DeepSDF's mean ||z||^2/2."""
-    loss: Literal["l2", "clamped_l1"] = "l2"
-    """Data term: squared error, or DeepSDF's L1 of values clamped to [-clamp, clamp]."""
+    loss: Literal["l2", "clamped_l1"] = "clamped_l1"
+    """Data term: DeepSDF's L1 of values clamped to [-clamp, clamp], or the squared error (the
+    paper preset): the squared error lets the few far samples dominate and smooths thin parts away."""
     clamp: float = 0.1
     """DeepSDF's clamping distance of ``loss="clamped_l1"`` (normalised units)."""
     latent_init_std: float = 0.01
@@ -558,9 +563,9 @@ def _cpu() -> Config:
 def _paper() -> Config:
     return Config(
         preset="paper",
-        data=DataConfig(),
+        data=DataConfig(near_fraction=47 / 50, noise_variances=(0.005, 0.0005)),
         model=ModelConfig(width=512, depth=8, latent_size=256, skip_layer=4),
-        train=TrainConfig(steps=200_000, shapes_per_batch=64, samples_per_shape=16_384,
+        train=TrainConfig(steps=200_000, shapes_per_batch=64, samples_per_shape=16_384, loss="l2",
                           lr_net=1e-4, lr_latent=1e-3, lr_decay_every=50_000, checkpoint_every=5000),
         regularizer=RegularizerConfig(num_points=2000, num_directions=8, mu_r=1.0, mu_s=1.0, every=1,
                                       normalize="none"),
