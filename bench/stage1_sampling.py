@@ -73,16 +73,12 @@ def main() -> None:
     p.add_argument("--grid", nargs="+", default=list(GRID), help="settings, NAME:KEY=VALUE,KEY=VALUE")
     args = p.parse_args()
     data = args.data
-    if data is None:
-        data = args.out / "data" / "train"
-        data.mkdir(parents=True, exist_ok=True)
-        for name in ALIENS:
-            link = data / f"{name}.obj"
-            if not link.exists():
-                link.symlink_to(DATA / "train" / f"{name}.obj")
-        data = data.parent
-        if not (data / "seg").exists():  # read as COSEG (ids data_<n>), as the figures in the README were
-            (data / "seg").symlink_to(DATA / "seg")
+    if data is None:  # links in COSEG's layout, so the shapes read as COSEG (ids data_<n>), as in the README
+        data = args.out / "data"
+        (data / "train").mkdir(parents=True, exist_ok=True)
+        for name in [f"train/{n}.obj" for n in ALIENS] + ["seg"]:
+            if not (data / name).exists():
+                (data / name).symlink_to(DATA / name)
     schedule = [f"train.steps={args.steps}", f"train.lr_decay_every={max(1, int(0.4 * args.steps))}",
                 "train.checkpoint_every=100000"]
     rows = []
