@@ -9,7 +9,8 @@ from genanalysis.aaap.energy import aaap_matrices
 from genanalysis.aaap.neighbors import knn_neighborhoods
 from genanalysis.aaap.surface import marching_cubes_points, newton_project, sdf_gradients
 from genanalysis.errors import InputError
-from genanalysis.matching.propagate import confidence, local_distortion, match_shapes, project_jointly
+from genanalysis.matching.propagate import (confidence, inside_fraction, local_distortion, match_shapes,
+                                            project_jointly)
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +90,30 @@ def test_fallback_moves_only_the_points_off_the_level_set(family, source):
     assert proj.max_residual < tol and np.abs(proj.points[off] - start[off]).max() > 1e-3
     np.testing.assert_allclose(proj.residuals, np.abs(sdf_gradients(family.sdf, torch.as_tensor(proj.points), z0,
                                                                     with_grad_z=False).values.numpy()), atol=1e-12)
+
+
+def test_inside_fraction_ends_moves_on_the_cube():
+    p = np.array([[0.0, 0, 0], [0.5, 0, 0], [0.0, 0, 0], [2.0, 0, 0], [0.0, -0.9, 0.0]])
+    d = np.array([[0.1, 0, 0], [1.0, 0, 0], [0.0, 0, 0], [0.1, 0, 0], [3.0, -0.2, 0.0]])
+    t = inside_fraction(p, d, 1.0)
+    np.testing.assert_allclose(t, [1.0, 0.5, 1.0, 0.0, 1.0 / 3.0])
+    assert np.abs(p[:3] + t[:3, None] * d[:3]).max() <= 1.0 + 1e-12 and np.abs(p[4] + t[4] * d[4]).max() <= 1.0
+
+
+def test_joint_projection_keeps_points_in_the_trained_cube():
+    """Where the level set is nearly flat in x (g = tanh(5 (x - 0.5)) far from x = 0.5), the
+    linearised correction is hundreds of units long; the projection must keep points in [-1, 1]^3."""
+    def sdf(x, z):
+        return torch.tanh(5.0 * (x[:, 0] - 0.5)) + 0.0 * z.sum()
+
+    rng = np.random.default_rng(0)
+    start = np.column_stack([rng.uniform(-0.9, -0.7, 60), rng.uniform(-0.5, 0.5, (60, 2))])
+    z = torch.zeros(2, dtype=torch.float64)
+    mats = aaap_matrices(start, knn_neighborhoods(start, None, 8), 0.01, 0.01)
+    free = project_jointly(sdf, z, start, mats, tol=1e-6, max_iterations=1, fallback_steps=0, bound=None)
+    assert np.abs(free.points).max() > 10.0  # the failure the bound prevents
+    kept = project_jointly(sdf, z, start, mats, tol=1e-6, max_iterations=3, fallback_steps=0)
+    assert np.isfinite(kept.points).all() and np.abs(kept.points).max() <= 1.0 + 1e-9
 
 
 def test_bad_codes(family, source):

@@ -75,7 +75,7 @@ def local_distortion(points: np.ndarray, moved: np.ndarray, matrices: AAAPMatric
 
 def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAAPMatrices,
                     tol: float = 1e-4, max_iterations: int = 8, fallback_steps: int = 10,
-                    fallback_max_step: float = 0.05) -> Projection:
+                    fallback_max_step: float = 0.05, bound: float | None = 1.0) -> Projection:
     """Gauss-Newton projection of ``points`` onto g(., z) = 0 with least-AAAP-energy corrections.
 
     Each iteration solves min delta^T L delta s.t. g(p_i) + grad g(p_i) . delta_i = 0,
@@ -91,6 +91,10 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
     tol : stop when max |g| < tol.
     fallback_steps : per-point Newton steps (each at most ``fallback_max_step`` long) applied
         when the joint iterations end above ``tol``; 0 disables them.
+    bound : half-width of the cube [-bound, bound]^3 the decoder was trained on (None: no limit).
+        A correction that would take a point out of it is shortened to end on its face. Where the
+        level set is nearly flat in x the linearised correction is huge; outside the cube g grows
+        without bound, and a point sent there drags its neighbourhood along at every later step.
     """
     p = np.asarray(points, np.float64).copy()
     it = 0
@@ -100,7 +104,10 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
         if np.abs(g).max() < tol:
             return Projection(p, float(np.abs(g).max()), it - 1, np.abs(g))
         solver = AAAPSolver.from_matrices(p, grads.grad_x.cpu().double().numpy(), matrices)
-        p = p + solver.solve(g)
+        delta = solver.solve(g)
+        if bound is not None:
+            delta *= inside_fraction(p, delta, bound)[:, None]
+        p = p + delta
     x = torch.as_tensor(p, dtype=z.dtype, device=z.device)
     residuals = sdf_gradients(sdf, x, z, with_grad_z=False).values.abs().cpu().double().numpy()
     off = residuals >= tol
@@ -112,6 +119,17 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
         p[off] = moved.cpu().double().numpy()
         residuals[off] = sdf_gradients(sdf, moved, z, with_grad_z=False).values.abs().cpu().double().numpy()
     return Projection(p, float(residuals.max()), it, residuals)
+
+
+def inside_fraction(points: np.ndarray, delta: np.ndarray, bound: float) -> np.ndarray:
+    """Largest t in [0, 1] per point with points + t delta inside [-bound, bound]^3 (0 for a point already outside).
+
+    points, delta : (n, 3) float. Returns (n,) float64.
+    """
+    room = bound - np.sign(delta) * points                       # distance to the face ahead, per axis
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(np.abs(delta) > 0, room / np.abs(delta), np.inf)
+    return np.clip(t.min(axis=1), 0.0, 1.0)
 
 
 def match_shapes(sdf: SDF, z_source: torch.Tensor, z_target: torch.Tensor, source_points: np.ndarray,
