@@ -12,7 +12,10 @@ brackets) and the within-shape contrast of the affinity (``affinity_contrast``) 
 - ``fields=8`` / ``fields=4``: D from the 8 / 4 stiffest fields only;
 - ``uniform``: every field weighted 1 instead of lambda_1 / lambda_l;
 - ``gmm`` / ``ward``: the stored D, the embedding clustered by a full-covariance Gaussian mixture /
-  Ward agglomeration instead of k-means (true K only).
+  Ward agglomeration instead of k-means (true K only);
+- ``ideal, other=c``: the clustering on oracle matches with the within-shape affinity replaced by
+  the truth, 1 within a true part and c between parts (``ideal_within``; the ladder's ``ideal
+  affinity`` rung is c = 0): how sharp a within-shape affinity the clustering needs (contrast 1 / c).
 
 Nothing is written to the workspaces.
 """
@@ -36,6 +39,7 @@ from genanalysis.workspace import Workspace
 
 DISTANCES = ("stored", "recomputed", "fields=8", "fields=4", "uniform")
 CLUSTERERS = ("gmm", "ward")
+IDEAL_OTHER = (0.0, 0.1, 0.3, 0.6)
 
 
 def _distances(col: _Collection, variant: str) -> list[np.ndarray]:
@@ -97,7 +101,13 @@ def rows_of(path: str) -> list[dict]:
                         other[c][f"{name} K"] = f"{_score(col, res, _cluster(c, res.embedding, K)):.1f} ({K})"
         rows.append(row)
     col.distances, col.segments = stored
-    return rows + list(other.values())
+    ideal = []
+    for c in IDEAL_OTHER:
+        labels = {K: col.ideal(matches["oracle"], K, other=c) for K in (col.num_parts, None)}
+        ideal.append({"variant": f"ideal, other={c:g}", "contrast": f"{1 / c:.0f}" if c else "inf"}
+                     | {f"oracle {'K' if K else 'auto'}": f"{100 * col.score(lab)['mean']:.1f} ({used})"
+                        for K, (lab, used) in labels.items()})
+    return rows + list(other.values()) + ideal
 
 
 def main() -> None:

@@ -9,6 +9,7 @@ from genanalysis.analysis import affine_fit_distance
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.errors import ConfigError, InputError
 from genanalysis.segmentation.spectral import (SoftClusters, eigengap_num_parts, kmeans_parts, merge_clusters,
+                                              memberships, ward_parts,
                                               normalize_rows, typical_shape_num_parts)
 from genanalysis.segmentation import (
     block_affinity,
@@ -88,6 +89,34 @@ def test_kmeans_parts_finds_separated_blobs_with_soft_memberships():
     assert kmeans_parts(X, 1).probabilities.shape == (90, 1)
     with pytest.raises(ConfigError, match=r"num_parts = 91 must lie in \[1, 90\]"):
         kmeans_parts(X, 91)
+
+
+def test_ward_parts_finds_blobs_of_unequal_size():
+    """A large blob and two small ones: each is one cluster, the same on every call (no seed)."""
+    rng = np.random.default_rng(0)
+    X = np.concatenate([rng.normal([0.0, 0.0], 0.3, (200, 2)), rng.normal([3.0, 0.0], 0.1, (8, 2)),
+                        rng.normal([0.0, 3.0], 0.1, (5, 2))])
+    truth = np.repeat([0, 1, 2], [200, 8, 5])
+    res = ward_parts(X, 3)
+    assert len({(a, b) for a, b in zip(res.labels, truth)}) == 3  # a bijection with the blobs
+    np.testing.assert_array_equal(ward_parts(X, 3).labels, res.labels)
+    np.testing.assert_allclose(res.probabilities.sum(axis=1), 1.0)
+    np.testing.assert_array_equal(res.probabilities.argmax(axis=1), res.labels)
+    assert ward_parts(X, 1).probabilities.shape == (len(X), 1)
+    with pytest.raises(ConfigError, match="must lie in"):
+        ward_parts(X, len(X) + 1)
+
+
+def test_memberships_are_the_mixture_responsibilities_by_hand():
+    X = np.array([[0.0], [2.0], [10.0]])
+    res = memberships(X, np.array([1, 1, 0]), 3)  # centres 1 (ids 1) and 10 (id 0), id 2 unused
+    var = (1.0 + 1.0 + 0.0) / 3
+    d2 = np.array([[100.0, 1.0], [64.0, 1.0], [0.0, 81.0]])  # to centres of ids 0, 1
+    want = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / (2 * var))
+    want /= want.sum(axis=1, keepdims=True)
+    np.testing.assert_array_equal(res.labels, [1, 1, 0])
+    np.testing.assert_allclose(res.probabilities[:, :2], want)
+    np.testing.assert_allclose(res.probabilities[:, 2], 0.0)
 
 
 def test_eigengap_picks_the_largest_jump():
@@ -180,15 +209,20 @@ def test_njw_clusters_the_chosen_embedding_columns(collection):
     shapes, Ds, segs, corr = collection
     pts = [s[0] for s in shapes]
     res = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2)
-    # by definition: k-means (seed 0) of the unit rows of all embedding columns (9), or of the first K = 3
+    # by definition: Ward (or k-means, seed 0) of the unit rows of all embedding columns (9), or of the first K = 3
     assert res.embedding.shape[1] == 9
-    want = kmeans_parts(normalize_rows(res.embedding), 3, seed=0).labels
+    want = ward_parts(normalize_rows(res.embedding), 3).labels
     np.testing.assert_array_equal(np.concatenate(res.segment_labels), want)
+    km = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, assignment="kmeans")
+    np.testing.assert_array_equal(np.concatenate(km.segment_labels),
+                                  kmeans_parts(normalize_rows(km.embedding), 3, seed=0).labels)
     three = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, embedding_columns=3)
-    want3 = kmeans_parts(normalize_rows(three.embedding[:, :3]), 3, seed=0).labels
+    want3 = ward_parts(normalize_rows(three.embedding[:, :3]), 3).labels
     np.testing.assert_array_equal(np.concatenate(three.segment_labels), want3)
     with pytest.raises(ConfigError, match="embedding_columns"):
         cosegment(Ds, segs, pts, corr, num_parts=3, embedding_columns=0)
+    with pytest.raises(ConfigError, match="assignment = 'spectral'"):
+        cosegment(Ds, segs, pts, corr, num_parts=3, assignment="spectral")
 
 
 def test_block_affinity_against_a_hand_computed_case():

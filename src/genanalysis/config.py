@@ -325,6 +325,9 @@ class SegmentConfig:
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
     embedding_columns: int | None = None
     """"njw": spectral embedding columns the k-means sees; None: all (9)."""
+    assignment: Literal["ward", "kmeans"] = "ward"
+    """"njw": the unit embedding rows are cut into K clusters by Ward's agglomeration ("ward",
+    deterministic) or by k-means with 10 restarts ("kmeans", the earlier default; README)."""
     over_clustering: float = 1.0
     """"njw": k-means into round(over_clustering * K) clusters, then merged pairwise, most
     associated first (W(A, B) / sqrt(vol A vol B)), down to K; 1: plain k-means (README)."""

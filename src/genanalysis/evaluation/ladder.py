@@ -7,14 +7,18 @@ input element with the majority-vote mapping (``coseg_vote``). From the top:
   (:func:`sample_truth`), mapped back to the input; the loss of the sample-to-input map.
 - ``over-segments``: every over-segment given its samples' majority true part
   (:func:`segment_majority`); what the over-segmentation allows.
+- ``ideal affinity``: Stage IV's clustering on oracle matches with every within-shape affinity
+  replaced by the truth (1 between segments of one true part, 0 between parts,
+  :func:`ideal_within`); what the clustering itself allows.
 - ``oracle``: Stage IV on part-consistent matches (:func:`oracle_correspondence`, each
-  sample to the nearest target sample of the same true part); what the clustering allows.
+  sample to the nearest target sample of the same true part); what the clustering allows
+  with the within-shape affinity of Stage II's distance.
 - ``frame-nn``: Stage IV on nearest-sample matches in the normalised frame.
 - ``ours``: Stage IV on Stage III's matches.
 - ``trivial``: k-means of every input element's position in the normalised frame
   (:func:`kmeans_baseline`), no learning at all.
 
-Monotone rungs (samples >= over-segments >= oracle >= ours) say where quality is lost.
+Monotone rungs (samples >= over-segments >= ideal affinity >= oracle >= ours) say where quality is lost.
 :func:`affinity_contrast` says why the clustering loses what it does: how much more a
 segment is linked to an adjacent segment of its own part than to one of another part,
 and how much of the cross-shape affinity joins segments of the same part.
@@ -37,8 +41,8 @@ from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import InputError
 from genanalysis.evaluation.coseg import category_mean, coseg_vote
 from genanalysis.matching.stage import match_purpose, read_correspondence
-from genanalysis.segmentation.affinity import Correspondence, block_affinity
-from genanalysis.segmentation.cosegment import cosegment
+from genanalysis.segmentation.affinity import BlockAffinity, Correspondence, block_affinity
+from genanalysis.segmentation.cosegment import cluster_segments, cosegment
 from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.stage import (cosegment_options, input_labels, read_input_shape, shape_distance,
@@ -165,6 +169,28 @@ def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
             "cross_same": joined / total if total > 0 else float("nan")}
 
 
+def ideal_within(block: BlockAffinity, segment_parts: np.ndarray, other: float = 0.0) -> BlockAffinity:
+    """``block`` with every within-shape affinity replaced by the truth: 1 between two segments of
+    one true part, ``other`` between segments of two parts (cross-shape entries kept).
+
+    segment_parts : (T,) int, the (majority) true part of every segment, in ``block``'s row order.
+    """
+    parts = np.asarray(segment_parts, np.int64)
+    offsets = np.asarray(block.offsets, np.int64)
+    if parts.shape != (offsets[-1],):
+        raise InputError(f"{parts.size} segment parts for an affinity of {offsets[-1]} segments")
+    shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    C = scipy.sparse.coo_matrix(block.W)
+    cross = shape[C.row] != shape[C.col]
+    within = [scipy.sparse.coo_matrix(np.where(parts[lo:hi, None] == parts[None, lo:hi], 1.0, float(other)))
+              for lo, hi in zip(offsets[:-1], offsets[1:])]
+    W = scipy.sparse.block_diag(within, format="csr") + scipy.sparse.csr_matrix(
+        (C.data[cross], (C.row[cross], C.col[cross])), shape=C.shape)
+    W.setdiag(0.0)
+    W.eliminate_zeros()
+    return BlockAffinity(W=W.tocsr(), offsets=offsets, neighbours=block.neighbours)
+
+
 def kmeans_baseline(element_points: Sequence[np.ndarray], num_parts: int, seed: int = 0) -> list[np.ndarray]:
     """k-means of the input elements of all shapes at once (normalised frame): one label array per shape."""
     pts = [np.asarray(p, np.float64) for p in element_points]
@@ -175,7 +201,7 @@ def kmeans_baseline(element_points: Sequence[np.ndarray], num_parts: int, seed: 
 
 
 # ------------------------------------------------------------------ on a finished workspace
-RUNGS = ("samples", "over-segments", "oracle", "frame-nn", "ours", "product", "oracle (auto K)",
+RUNGS = ("samples", "over-segments", "ideal affinity", "oracle", "frame-nn", "ours", "product", "oracle (auto K)",
          "frame-nn (auto K)", "ours (auto K)", "trivial k-means")
 
 
@@ -250,6 +276,17 @@ class _Collection:
                         num_parts=num_parts, **cosegment_options(self.cfg))
         return res.sample_labels, int(res.num_parts)
 
+    def ideal(self, correspondences: dict, num_parts: int | None, other: float = 0.0) -> tuple[list[np.ndarray], int]:
+        """Stage IV's clustering with :func:`ideal_within`'s affinity (``correspondences`` across shapes)."""
+        sc = self.cfg.segment
+        graphs, parts, _ = self.affinity_inputs()
+        block = block_affinity(self.distances, self.segments, graphs, correspondences, sc.num_similar,
+                               sc.cross_weight)
+        options = {k: v for k, v in cosegment_options(self.cfg).items()
+                   if k not in ("num_similar", "cross_weight", "k", "mirror_weight")}
+        res = cluster_segments(ideal_within(block, parts, other), self.segments, num_parts, **options)
+        return res.sample_labels, int(res.num_parts)
+
 
 def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int | None = None,
            seed: int = 0) -> list[dict]:
@@ -274,6 +311,8 @@ def ladder(ws: Workspace | str | Path, cfg: Config | None = None, num_parts: int
             {"rung": "over-segments", "K": col.num_parts}
             | col.score([segment_majority(seg, t) for seg, t in zip(col.segments, col.truth)])]
     matches = _matches(ws, col)
+    labels, used = col.ideal(matches["oracle"], K)
+    rows.append({"rung": "ideal affinity", "K": used} | col.score(labels))
     for name, corr in matches.items():
         labels, used = col.stage4(corr, K)
         rows.append({"rung": name, "K": used} | col.score(labels))

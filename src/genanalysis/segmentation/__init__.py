@@ -1,7 +1,7 @@
 """Stage IV: over-segmentation, block affinity, spectral co-segmentation, label transfer (DESIGN §8)."""
 
 from genanalysis.segmentation.affinity import BlockAffinity, Correspondence, block_affinity, segment_mean_distance
-from genanalysis.segmentation.cosegment import CoSegmentation, cosegment
+from genanalysis.segmentation.cosegment import CoSegmentation, cluster_segments, cosegment
 from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
 from genanalysis.segmentation.spectral import (
@@ -19,6 +19,7 @@ __all__ = [
     "Correspondence",
     "block_affinity",
     "choose_num_parts",
+    "cluster_segments",
     "cosegment",
     "farthest_point_centres",
     "fps_radii",

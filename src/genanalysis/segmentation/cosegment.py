@@ -7,7 +7,7 @@ each sample takes the part of its segment. The embedding is by default taken
 orthogonal to the functions constant on one shape (a departure from DESIGN §8.3:
 with each shape linked to a few near ones its smallest eigenvectors otherwise
 separate groups of shapes). Clustering ``"njw"`` (default: unit rows,
-k-means, K by the eigengap) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
+Ward's agglomeration or k-means, K by the eigengap) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
 mixture, K by the FPS radii).
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse
 
 from genanalysis.errors import ConfigError, InputError
-from genanalysis.segmentation.affinity import Correspondence, block_affinity
+from genanalysis.segmentation.affinity import BlockAffinity, Correspondence, block_affinity
 from genanalysis.segmentation.symmetry import mirror_partners, symmetry_axes
 from genanalysis.aaap.neighbors import knn_graph
 from genanalysis.segmentation.spectral import (
@@ -28,6 +28,7 @@ from genanalysis.segmentation.spectral import (
     farthest_point_centres,
     fps_radii,
     kmeans_parts,
+    ward_parts,
     merge_clusters,
     normalize_rows,
     soft_kmeans,
@@ -36,6 +37,7 @@ from genanalysis.segmentation.spectral import (
 )
 
 CLUSTERINGS = ("njw", "fps-gmm")
+ASSIGNMENTS = ("ward", "kmeans")
 NUM_PARTS_RULES = ("eigengap", "typical-shape")
 
 
@@ -79,6 +81,7 @@ def cosegment(
     over_clustering: float = 1.0,
     mirror_weight: float = 0.0,
     num_parts_rule: str = "eigengap",
+    assignment: str = "ward",
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -112,15 +115,13 @@ def cosegment(
     num_parts_rule : "njw", num_parts None: "eigengap" (K at the largest spectral gap) or
         "typical-shape" (the eigengap's K, lowered to the largest K whose clustering gives the
         median shape all K parts, ``typical_shape_num_parts``).
+    assignment : "njw": the clusters of the unit rows by Ward's agglomeration ("ward",
+        ``ward_parts``) or by k-means with 10 restarts ("kmeans", ``kmeans_parts``).
 
     Returns
     -------
     CoSegmentation
     """
-    if clustering not in CLUSTERINGS:
-        raise ConfigError(f"clustering = {clustering!r}: choose one of {', '.join(CLUSTERINGS)}")
-    if num_parts_rule not in NUM_PARTS_RULES:
-        raise ConfigError(f"num_parts_rule = {num_parts_rule!r}: choose one of {', '.join(NUM_PARTS_RULES)}")
     if len(points) != len(distances):
         raise InputError("distances and points must list the same number of shapes")
     graphs = [knn_graph(p, k) for p in points]
@@ -133,6 +134,35 @@ def cosegment(
         mirrors = [mirror_partners(p, axes) for p in points]
     block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight,
                            mirrors=mirrors, mirror_weight=mirror_weight)
+    return cluster_segments(block, segments, num_parts, num_eigenvectors, max_parts, min_parts, seed, clustering,
+                            project_shapes, embedding_columns, over_clustering, num_parts_rule, assignment)
+
+
+def cluster_segments(
+    block: BlockAffinity,
+    segments: Sequence[np.ndarray],
+    num_parts: int | None = None,
+    num_eigenvectors: int = 10,
+    max_parts: int = 10,
+    min_parts: int = 2,
+    seed: int = 0,
+    clustering: str = "njw",
+    project_shapes: bool = True,
+    embedding_columns: int | None = None,
+    over_clustering: float = 1.0,
+    num_parts_rule: str = "eigengap",
+    assignment: str = "ward",
+) -> CoSegmentation:
+    """The clustering half of :func:`cosegment`: K parts from a block affinity (same parameters).
+
+    segments : S int arrays (n_s,), the over-segment id of each sample (``block``'s rows).
+    """
+    if clustering not in CLUSTERINGS:
+        raise ConfigError(f"clustering = {clustering!r}: choose one of {', '.join(CLUSTERINGS)}")
+    if num_parts_rule not in NUM_PARTS_RULES:
+        raise ConfigError(f"num_parts_rule = {num_parts_rule!r}: choose one of {', '.join(NUM_PARTS_RULES)}")
+    if assignment not in ASSIGNMENTS:
+        raise ConfigError(f"assignment = {assignment!r}: choose one of {', '.join(ASSIGNMENTS)}")
     T = int(block.offsets[-1])
     if num_parts is not None:
         K = int(num_parts)
@@ -153,7 +183,7 @@ def cosegment(
 
         def cluster(K: int):
             pieces = min(max(K, int(round(over_clustering * K))), T)
-            found = kmeans_parts(rows, pieces, seed=seed)
+            found = ward_parts(rows, pieces) if assignment == "ward" else kmeans_parts(rows, pieces, seed=seed)
             return merge_clusters(block.W, found, K) if pieces > K else found
 
         if num_parts is not None:

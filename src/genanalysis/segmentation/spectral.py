@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
-from sklearn.cluster import KMeans
+from sklearn.cluster import AgglomerativeClustering, KMeans
 from sklearn.mixture import GaussianMixture
 
 from genanalysis.errors import ConfigError, InputError
@@ -239,10 +239,7 @@ def normalize_rows(X: np.ndarray) -> np.ndarray:
 
 
 def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 10) -> SoftClusters:
-    """k-means (k-means++ starts, best of ``restarts``) with soft memberships.
-
-    The probabilities are the responsibilities of an isotropic Gaussian mixture with
-    equal weights at the k-means centres and the within-cluster variance.
+    """k-means (k-means++ starts, best of ``restarts``) with soft memberships (:func:`memberships`).
 
     Parameters
     ----------
@@ -252,21 +249,70 @@ def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 1
     -------
     SoftClusters
     """
-    X = np.asarray(X, dtype=np.float64)
-    T, K = X.shape[0], int(num_parts)
-    if K < 1 or K > T:
-        raise ConfigError(f"num_parts = {num_parts} must lie in [1, {T}] (the number of segments)")
+    X, K = _check_parts(X, num_parts)
     if K == 1:
-        return SoftClusters(np.zeros(T, dtype=np.int64), np.ones((T, 1)))
-    km = KMeans(n_clusters=K, n_init=restarts, random_state=seed).fit(X)
-    d2 = ((X[:, None, :] - km.cluster_centers_[None]) ** 2).sum(axis=2)
-    var = max(float(km.inertia_) / max(T * X.shape[1], 1), 1e-12)
+        return SoftClusters(np.zeros(len(X), dtype=np.int64), np.ones((len(X), 1)))
+    return memberships(X, KMeans(n_clusters=K, n_init=restarts, random_state=seed).fit(X).labels_, K)
+
+
+def ward_parts(X: np.ndarray, num_parts: int) -> SoftClusters:
+    """Ward's agglomerative clustering (deterministic) with soft memberships (:func:`memberships`).
+
+    Ward merges, from single rows up, the two clusters whose union raises the within-cluster sum of
+    squares least, the objective of k-means, but it never revisits a merge: a compact small cluster
+    stays whole instead of k-means' local optima that cut a large cluster in two and join two small
+    ones (README).
+
+    Parameters
+    ----------
+    X : (T, e) float array;  num_parts : K in [1, T].
+
+    Returns
+    -------
+    SoftClusters
+    """
+    X, K = _check_parts(X, num_parts)
+    if K == 1:
+        return SoftClusters(np.zeros(len(X), dtype=np.int64), np.ones((len(X), 1)))
+    return memberships(X, AgglomerativeClustering(n_clusters=K, linkage="ward").fit_predict(X), K)
+
+
+def memberships(X: np.ndarray, labels: np.ndarray, num_parts: int) -> SoftClusters:
+    """Soft memberships of a hard clustering: the responsibilities of an isotropic Gaussian mixture
+    with equal weights at the cluster means and the mean within-cluster variance per coordinate.
+
+    Parameters
+    ----------
+    X : (T, e) float array;  labels : (T,) int in [0, K);  num_parts : K.
+
+    Returns
+    -------
+    SoftClusters, labels renumbered 0.. in order of use (columns of unused ids last).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    labels = np.asarray(labels, np.int64)
+    T, K = X.shape[0], int(num_parts)
+    count = np.bincount(labels, minlength=K).astype(np.float64)
+    centres = np.zeros((K, X.shape[1]))
+    np.add.at(centres, labels, X)
+    centres /= np.maximum(count, 1.0)[:, None]
+    d2 = ((X[:, None, :] - centres[None]) ** 2).sum(axis=2)
+    var = max(float(d2[np.arange(T), labels].sum()) / max(T * X.shape[1], 1), 1e-12)
     logit = -(d2 - d2.min(axis=1, keepdims=True)) / (2.0 * var)
+    logit[:, count == 0] = -np.inf
     prob = np.exp(logit)
     prob /= prob.sum(axis=1, keepdims=True)
-    used = np.unique(km.labels_)
+    used = np.unique(labels)
     order = np.concatenate([used, np.setdiff1d(np.arange(K), used)])
-    return SoftClusters(np.searchsorted(used, km.labels_).astype(np.int64), prob[:, order])
+    return SoftClusters(np.searchsorted(used, labels).astype(np.int64), prob[:, order])
+
+
+def _check_parts(X: np.ndarray, num_parts: int) -> tuple[np.ndarray, int]:
+    X = np.asarray(X, dtype=np.float64)
+    K = int(num_parts)
+    if K < 1 or K > X.shape[0]:
+        raise ConfigError(f"num_parts = {num_parts} must lie in [1, {X.shape[0]}] (the number of segments)")
+    return X, K
 
 
 def merge_clusters(W: scipy.sparse.spmatrix | np.ndarray, clusters: SoftClusters, num_parts: int) -> SoftClusters:

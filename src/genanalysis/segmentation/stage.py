@@ -113,7 +113,7 @@ def cosegment_options(cfg: Config) -> dict[str, Any]:
             "min_parts": sc.min_parts, "k": cfg.analysis.k, "clustering": sc.clustering,
             "project_shapes": sc.project_shapes, "embedding_columns": sc.embedding_columns,
             "over_clustering": sc.over_clustering, "mirror_weight": sc.mirror_weight,
-            "num_parts_rule": sc.num_parts_rule}
+            "num_parts_rule": sc.num_parts_rule, "assignment": sc.assignment}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
