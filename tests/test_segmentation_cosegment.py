@@ -209,15 +209,15 @@ def test_njw_clusters_the_chosen_embedding_columns(collection):
     shapes, Ds, segs, corr = collection
     pts = [s[0] for s in shapes]
     res = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2)
-    # by definition: Ward (or k-means, seed 0) of the unit rows of all embedding columns (9), or of the first K = 3
+    # by definition: k-means (seed 0; or Ward) of the unit rows of all embedding columns (9), or of the first K = 3
     assert res.embedding.shape[1] == 9
-    want = ward_parts(normalize_rows(res.embedding), 3).labels
+    want = kmeans_parts(normalize_rows(res.embedding), 3, seed=0).labels
     np.testing.assert_array_equal(np.concatenate(res.segment_labels), want)
-    km = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, assignment="kmeans")
-    np.testing.assert_array_equal(np.concatenate(km.segment_labels),
-                                  kmeans_parts(normalize_rows(km.embedding), 3, seed=0).labels)
+    ward = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, assignment="ward")
+    np.testing.assert_array_equal(np.concatenate(ward.segment_labels),
+                                  ward_parts(normalize_rows(ward.embedding), 3).labels)
     three = cosegment(Ds, segs, pts, corr, num_parts=3, num_similar=2, embedding_columns=3)
-    want3 = ward_parts(normalize_rows(three.embedding[:, :3]), 3).labels
+    want3 = kmeans_parts(normalize_rows(three.embedding[:, :3]), 3, seed=0).labels
     np.testing.assert_array_equal(np.concatenate(three.segment_labels), want3)
     with pytest.raises(ConfigError, match="embedding_columns"):
         cosegment(Ds, segs, pts, corr, num_parts=3, embedding_columns=0)

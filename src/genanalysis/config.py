@@ -325,9 +325,10 @@ class SegmentConfig:
     """Embed orthogonally to the per-shape constant functions (False: DESIGN §8.3's plain embedding)."""
     embedding_columns: int | None = None
     """"njw": spectral embedding columns the k-means sees; None: all (9)."""
-    assignment: Literal["ward", "kmeans"] = "ward"
-    """"njw": the unit embedding rows are cut into K clusters by Ward's agglomeration ("ward",
-    deterministic) or by k-means with 10 restarts ("kmeans", the earlier default; README)."""
+    assignment: Literal["kmeans", "ward"] = "kmeans"
+    """"njw": the unit embedding rows are cut into K clusters by k-means with 10 restarts
+    ("kmeans") or by Ward's agglomeration ("ward", deterministic: it lifts the oracle rung on 6
+    of 9 collections but not the product on every one, README)."""
     over_clustering: float = 1.0
     """"njw": k-means into round(over_clustering * K) clusters, then merged pairwise, most
     associated first (W(A, B) / sqrt(vol A vol B)), down to K; 1: plain k-means (README)."""

@@ -7,7 +7,7 @@ each sample takes the part of its segment. The embedding is by default taken
 orthogonal to the functions constant on one shape (a departure from DESIGN §8.3:
 with each shape linked to a few near ones its smallest eigenvectors otherwise
 separate groups of shapes). Clustering ``"njw"`` (default: unit rows,
-Ward's agglomeration or k-means, K by the eigengap) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
+k-means or Ward's agglomeration, K by the eigengap) or ``"fps-gmm"`` (DESIGN §8.3: FPS centres, spherical
 mixture, K by the FPS radii).
 """
 
@@ -37,7 +37,7 @@ from genanalysis.segmentation.spectral import (
 )
 
 CLUSTERINGS = ("njw", "fps-gmm")
-ASSIGNMENTS = ("ward", "kmeans")
+ASSIGNMENTS = ("kmeans", "ward")
 NUM_PARTS_RULES = ("eigengap", "typical-shape")
 
 
@@ -81,7 +81,7 @@ def cosegment(
     over_clustering: float = 1.0,
     mirror_weight: float = 0.0,
     num_parts_rule: str = "eigengap",
-    assignment: str = "ward",
+    assignment: str = "kmeans",
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -115,8 +115,8 @@ def cosegment(
     num_parts_rule : "njw", num_parts None: "eigengap" (K at the largest spectral gap) or
         "typical-shape" (the eigengap's K, lowered to the largest K whose clustering gives the
         median shape all K parts, ``typical_shape_num_parts``).
-    assignment : "njw": the clusters of the unit rows by Ward's agglomeration ("ward",
-        ``ward_parts``) or by k-means with 10 restarts ("kmeans", ``kmeans_parts``).
+    assignment : "njw": the clusters of the unit rows by k-means with 10 restarts ("kmeans",
+        ``kmeans_parts``) or by Ward's agglomeration ("ward", ``ward_parts``).
 
     Returns
     -------
@@ -151,7 +151,7 @@ def cluster_segments(
     embedding_columns: int | None = None,
     over_clustering: float = 1.0,
     num_parts_rule: str = "eigengap",
-    assignment: str = "ward",
+    assignment: str = "kmeans",
 ) -> CoSegmentation:
     """The clustering half of :func:`cosegment`: K parts from a block affinity (same parameters).
 
@@ -183,7 +183,7 @@ def cluster_segments(
 
         def cluster(K: int):
             pieces = min(max(K, int(round(over_clustering * K))), T)
-            found = ward_parts(rows, pieces) if assignment == "ward" else kmeans_parts(rows, pieces, seed=seed)
+            found = kmeans_parts(rows, pieces, seed=seed) if assignment == "kmeans" else ward_parts(rows, pieces)
             return merge_clusters(block.W, found, K) if pieces > K else found
 
         if num_parts is not None:
