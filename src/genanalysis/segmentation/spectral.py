@@ -250,8 +250,6 @@ def kmeans_parts(X: np.ndarray, num_parts: int, seed: int = 0, restarts: int = 1
     SoftClusters
     """
     X, K = _check_parts(X, num_parts)
-    if K == 1:
-        return SoftClusters(np.zeros(len(X), dtype=np.int64), np.ones((len(X), 1)))
     return memberships(X, KMeans(n_clusters=K, n_init=restarts, random_state=seed).fit(X).labels_, K)
 
 
@@ -259,9 +257,7 @@ def ward_parts(X: np.ndarray, num_parts: int) -> SoftClusters:
     """Ward's agglomerative clustering (deterministic) with soft memberships (:func:`memberships`).
 
     Ward merges, from single rows up, the two clusters whose union raises the within-cluster sum of
-    squares least, the objective of k-means, but it never revisits a merge: a compact small cluster
-    stays whole instead of k-means' local optima that cut a large cluster in two and join two small
-    ones (README).
+    squares (k-means' objective) least, and never revisits a merge (README: Stage IV with it).
 
     Parameters
     ----------
@@ -272,8 +268,6 @@ def ward_parts(X: np.ndarray, num_parts: int) -> SoftClusters:
     SoftClusters
     """
     X, K = _check_parts(X, num_parts)
-    if K == 1:
-        return SoftClusters(np.zeros(len(X), dtype=np.int64), np.ones((len(X), 1)))
     return memberships(X, AgglomerativeClustering(n_clusters=K, linkage="ward").fit_predict(X), K)
 
 
