@@ -11,6 +11,7 @@ from genanalysis.evaluation.ladder import (
     RUNGS,
     affinity_contrast,
     frame_nn_correspondence,
+    ideal_within,
     kmeans_baseline,
     ladder,
     oracle_correspondence,
@@ -97,7 +98,8 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
     rows = {r["rung"]: r for r in ladder(root, cfg, seed=0)}
     assert list(rows) == list(RUNGS)
     true_k = rows["samples"]["K"]
-    assert true_k >= 3 and all(rows[r]["K"] == true_k for r in ("oracle", "frame-nn", "ours", "trivial k-means"))
+    assert true_k >= 3 and all(rows[r]["K"] == true_k for r in ("ideal affinity", "oracle", "frame-nn", "ours",
+                                                                "trivial k-means"))
     # the product rung is the coseg-vote protocol's figure, reached by another code path
     assert rows["product"]["mean"] == pytest.approx(coseg_vote_protocol(Workspace(root), cfg)["mean"])
     assert rows["product"]["chair"] == rows["product"]["mean"]
@@ -115,6 +117,31 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
         m = min(cfg.segment.num_oversegments, len(a["points"]))
         expected = oversegment(shape_distance(a, False), a["points"], m, k=cfg.analysis.k)
         np.testing.assert_array_equal(seg, expected)
+
+
+def test_ideal_within_by_hand():
+    import scipy.sparse
+
+    from genanalysis.segmentation.affinity import BlockAffinity
+
+    # two shapes of 3 and 2 segments; within-shape entries 0.5, one cross-shape link 0.7 (0 <-> 3)
+    W = np.full((5, 5), 0.0)
+    W[:3, :3] = 0.5
+    W[3:, 3:] = 0.5
+    np.fill_diagonal(W, 0.0)
+    W[0, 3] = W[3, 0] = 0.7
+    block = BlockAffinity(scipy.sparse.csr_matrix(W), np.array([0, 3, 5]), [[1], [0]])
+    parts = np.array([0, 0, 1, 1, 1])
+    out = ideal_within(block, parts, other=0.2).W.toarray()
+    want = np.array([[0.0, 1.0, 0.2, 0.7, 0.0],
+                     [1.0, 0.0, 0.2, 0.0, 0.0],
+                     [0.2, 0.2, 0.0, 0.0, 0.0],
+                     [0.7, 0.0, 0.0, 0.0, 1.0],
+                     [0.0, 0.0, 0.0, 1.0, 0.0]])
+    np.testing.assert_array_equal(out, want)
+    assert ideal_within(block, parts).W[0, 2] == 0.0  # other = 0: no link between parts
+    with pytest.raises(InputError, match="4 segment parts"):
+        ideal_within(block, parts[:4])
 
 
 def test_affinity_contrast_by_hand():
