@@ -45,8 +45,8 @@ from genanalysis.segmentation.affinity import BlockAffinity, Correspondence, blo
 from genanalysis.segmentation.cosegment import cluster_segments, cosegment
 from genanalysis.segmentation.graph import segment_adjacency
 from genanalysis.segmentation.overseg import oversegment
-from genanalysis.segmentation.stage import (cosegment_options, input_labels, read_input_shape, shape_distance,
-                                           stage4_matches, stored_oversegments)
+from genanalysis.segmentation.stage import (clustering_options, cosegment_options, input_labels, read_input_shape,
+                                           shape_distance, stage4_matches, stored_oversegments)
 from genanalysis.transfer.stage import element_points
 from genanalysis.workspace import Workspace, load_arrays, read_json
 
@@ -282,9 +282,8 @@ class _Collection:
         graphs, parts, _ = self.affinity_inputs()
         block = block_affinity(self.distances, self.segments, graphs, correspondences, sc.num_similar,
                                sc.cross_weight)
-        options = {k: v for k, v in cosegment_options(self.cfg).items()
-                   if k not in ("num_similar", "cross_weight", "k", "mirror_weight")}
-        res = cluster_segments(ideal_within(block, parts, other), self.segments, num_parts, **options)
+        res = cluster_segments(ideal_within(block, parts, other), self.segments, num_parts,
+                               **clustering_options(self.cfg))
         return res.sample_labels, int(res.num_parts)
 
 

@@ -122,7 +122,8 @@ def project_jointly(sdf: SDF, z: torch.Tensor, points: np.ndarray, matrices: AAA
 
 
 def inside_fraction(points: np.ndarray, delta: np.ndarray, bound: float) -> np.ndarray:
-    """Largest t in [0, 1] per point with points + t delta inside [-bound, bound]^3 (0 for a point already outside).
+    """Largest t in [0, 1] per point with points + t delta inside [-bound, bound]^3 (0 for a point
+    already outside that would move farther out along an axis it is outside on).
 
     points, delta : (n, 3) float. Returns (n,) float64.
     """

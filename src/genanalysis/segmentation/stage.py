@@ -109,11 +109,17 @@ def stored_oversegments(path: Path, num_samples: int, num_segments: int) -> np.n
 def cosegment_options(cfg: Config) -> dict[str, Any]:
     """The keyword arguments of ``cosegment`` that the config sets (all but num_parts)."""
     sc = cfg.segment
-    return {"num_similar": sc.num_similar, "cross_weight": sc.cross_weight, "max_parts": sc.max_parts,
-            "min_parts": sc.min_parts, "k": cfg.analysis.k, "clustering": sc.clustering,
+    return {"num_similar": sc.num_similar, "cross_weight": sc.cross_weight, "k": cfg.analysis.k,
+            "mirror_weight": sc.mirror_weight} | clustering_options(cfg)
+
+
+def clustering_options(cfg: Config) -> dict[str, Any]:
+    """The keyword arguments of ``cluster_segments`` that the config sets (all but num_parts)."""
+    sc = cfg.segment
+    return {"max_parts": sc.max_parts, "min_parts": sc.min_parts, "clustering": sc.clustering,
             "project_shapes": sc.project_shapes, "embedding_columns": sc.embedding_columns,
-            "over_clustering": sc.over_clustering, "mirror_weight": sc.mirror_weight,
-            "num_parts_rule": sc.num_parts_rule, "assignment": sc.assignment}
+            "over_clustering": sc.over_clustering, "num_parts_rule": sc.num_parts_rule,
+            "assignment": sc.assignment}
 
 
 def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None = None,
