@@ -13,7 +13,9 @@ settings for this table only (the workspace is not written).
 A second table says why the clustering loses what it does (``affinity_contrast``): the mean
 affinity of adjacent segments of one shape with the same and with another true part, their
 ratio, and the fraction of the cross-shape affinity that joins segments of the same part,
-for each rung's matches.
+for each rung's matches; and the normalised cut (the objective the spectral clustering relaxes)
+of the true parts and of Stage IV's clusters at the true K: where the truth's is the larger, no
+better clustering of this affinity finds the truth, and the affinity is what must change.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ def main() -> None:
     rb.print_table("Stage IV's affinity (within: adjacent segments of one shape; cross: between shapes)",
                    [{"matches": r["matches"], "within, same part": f"{r['within_same']:.3f}",
                      "within, other part": f"{r['within_other']:.3f}", "contrast": f"{r['contrast']:.2f}",
-                     "cross, same part": f"{r['cross_same']:.3f}"} for r in ladder_affinity(ws, cfg)])
+                     "cross, same part": f"{r['cross_same']:.3f}", "Ncut truth": f"{r['ncut_truth']:.3f}",
+                     "Ncut Stage IV": f"{r['ncut_found']:.3f}"} for r in ladder_affinity(ws, cfg)])
 
 
 if __name__ == "__main__":

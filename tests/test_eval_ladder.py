@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
+import scipy.sparse
 
 from genanalysis.errors import InputError
 from genanalysis.evaluation.coseg import coseg_vote
@@ -14,6 +17,7 @@ from genanalysis.evaluation.ladder import (
     ideal_within,
     kmeans_baseline,
     ladder,
+    normalized_cut,
     oracle_correspondence,
     sample_truth,
     segment_majority,
@@ -117,6 +121,12 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
         m = min(cfg.segment.num_oversegments, len(a["points"]))
         expected = oversegment(shape_distance(a, False), a["points"], m, k=cfg.analysis.k)
         np.testing.assert_array_equal(seg, expected)
+    # the affinity table: one row per rung's matches, each cut within [0, K]
+    from genanalysis.evaluation.ladder import ladder_affinity
+
+    table = ladder_affinity(root, cfg)
+    assert [r["matches"] for r in table] == ["oracle", "frame-nn", "ours"]
+    assert all(0.0 <= r[key] <= true_k for r in table for key in ("ncut_truth", "ncut_found"))
 
 
 def test_ideal_within_by_hand():
@@ -161,3 +171,25 @@ def test_affinity_contrast_by_hand():
     assert np.isnan(affinity_contrast(W, np.array([0, 3, 6]), np.zeros(6, int), [chain, chain])["cross_same"])
     with pytest.raises(InputError):
         affinity_contrast(W, np.array([0, 3, 6]), np.zeros(5, int), [chain, chain])
+
+
+def test_normalized_cut_by_hand_and_its_minimum_by_brute_force():
+    # two triangles of weight-1 edges joined by one edge of weight 0.5 between rows 2 and 3
+    W = np.zeros((6, 6))
+    for i, j, w in [(0, 1, 1), (1, 2, 1), (0, 2, 1), (3, 4, 1), (4, 5, 1), (3, 5, 1), (2, 3, 0.5)]:
+        W[i, j] = W[j, i] = w
+    halves = np.array([0, 0, 0, 1, 1, 1])
+    assert normalized_cut(W, halves) == pytest.approx(2 * 0.5 / 6.5)
+    assert normalized_cut(W, 7 + 2 * halves) == pytest.approx(2 * 0.5 / 6.5)  # any label values
+    assert normalized_cut(W, np.zeros(6, int)) == 0.0
+    # definition, term by term, for one other labelling
+    lab = np.array([0, 1, 1, 2, 2, 0])
+    want = sum(W[lab == k][:, lab != k].sum() / W[lab == k].sum() for k in range(3))
+    assert normalized_cut(scipy.sparse.csr_matrix(W), lab) == pytest.approx(want)
+    # the two triangles are the best of every two-way split
+    best = min(itertools.product((0, 1), repeat=6), key=lambda l: normalized_cut(W, np.array(l))
+               if 0 < sum(l) < 6 else np.inf)
+    assert normalized_cut(W, np.array(best)) == pytest.approx(normalized_cut(W, halves))
+    assert len(set(np.array(best)[:3])) == 1 and len(set(np.array(best)[3:])) == 1
+    with pytest.raises(InputError, match="5 labels"):
+        normalized_cut(W, halves[:5])

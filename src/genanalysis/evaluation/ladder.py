@@ -169,6 +169,31 @@ def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
             "cross_same": joined / total if total > 0 else float("nan")}
 
 
+def normalized_cut(W, labels: np.ndarray) -> float:
+    """Ncut(A_1..A_K) = Σ_k cut(A_k, rest) / vol(A_k) of a labelling of W's rows (Shi & Malik 2000):
+    the objective Stage IV's spectral clustering relaxes. When the truth's value exceeds the
+    clustering's, no better optimiser of this objective finds the truth; the affinity is at fault.
+
+    Parameters
+    ----------
+    W : (T, T) symmetric non-negative affinity;  labels : (T,) int, one cluster per row.
+
+    Returns
+    -------
+    float in [0, K]: 0 when no affinity crosses a cluster boundary (a cluster of zero volume adds 0).
+    """
+    W = scipy.sparse.csr_matrix(W, dtype=np.float64)
+    labels = np.asarray(labels, np.int64)
+    if W.shape != (labels.size, labels.size):
+        raise InputError(f"W {W.shape} and {labels.size} labels disagree")
+    _, labels = np.unique(labels, return_inverse=True)
+    Z = scipy.sparse.csr_matrix((np.ones(labels.size), (np.arange(labels.size), labels)))
+    inside = (Z.T @ W @ Z).diagonal()
+    vol = np.asarray(Z.T @ np.asarray(W.sum(axis=1)).ravel()).ravel()
+    keep = vol > 0
+    return float(np.sum((vol[keep] - inside[keep]) / vol[keep]))
+
+
 def ideal_within(block: BlockAffinity, segment_parts: np.ndarray, other: float = 0.0) -> BlockAffinity:
     """``block`` with every within-shape affinity replaced by the truth: 1 between two segments of
     one true part, ``other`` between segments of two parts (cross-shape entries kept).
@@ -340,16 +365,20 @@ def _matches(ws: Workspace, col: _Collection) -> dict[str, dict]:
 
 def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> list[dict]:
     """:func:`affinity_contrast` of Stage IV's block affinity on each rung's matches (oracle,
-    frame-nn, ours), on a finished workspace whose inputs carry ground-truth labels."""
+    frame-nn, ours), on a finished workspace whose inputs carry ground-truth labels, with the
+    :func:`normalized_cut` of the segments' majority true parts (``ncut_truth``) and of Stage
+    IV's clusters at the true K (``ncut_found``)."""
     ws = Workspace(ws)
     cfg = cfg or ws.read_config()
     col = _Collection(ws, cfg)
-    sc = cfg.segment
-    graphs, parts, adjacency = col.affinity_inputs()
+    _, parts, adjacency = col.affinity_inputs()
     rows = []
     for name, corr in _matches(ws, col).items():
-        block = block_affinity(col.distances, col.segments, graphs, corr, sc.num_similar, sc.cross_weight)
-        rows.append({"matches": name} | affinity_contrast(block.W, block.offsets, parts, adjacency))
+        res = cosegment(col.distances, col.segments, [a["points"] for a in col.analyses], corr,
+                        num_parts=col.num_parts, **cosegment_options(cfg))
+        rows.append({"matches": name} | affinity_contrast(res.affinity, res.offsets, parts, adjacency)
+                    | {"ncut_truth": normalized_cut(res.affinity, parts),
+                       "ncut_found": normalized_cut(res.affinity, np.concatenate(res.segment_labels))})
     return rows
 
 
