@@ -15,7 +15,8 @@ affinity of adjacent segments of one shape with the same and with another true p
 ratio, and the fraction of the cross-shape affinity that joins segments of the same part,
 for each rung's matches; and the normalised cut (the objective the spectral clustering relaxes)
 of the true parts and of Stage IV's clusters at the true K: where the truth's is the larger, no
-better clustering of this affinity finds the truth, and the affinity is what must change.
+better clustering of this affinity finds the truth, and the affinity is what must change; the part
+of the truth's cut carried by the links between shapes says which block is at fault.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ def main() -> None:
                    [{"matches": r["matches"], "within, same part": f"{r['within_same']:.3f}",
                      "within, other part": f"{r['within_other']:.3f}", "contrast": f"{r['contrast']:.2f}",
                      "cross, same part": f"{r['cross_same']:.3f}", "Ncut truth": f"{r['ncut_truth']:.3f}",
+                     "of it between shapes": f"{r['ncut_truth_cross']:.3f}",
                      "Ncut Stage IV": f"{r['ncut_found']:.3f}"} for r in ladder_affinity(ws, cfg)])
 
 

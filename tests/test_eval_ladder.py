@@ -127,6 +127,7 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
     table = ladder_affinity(root, cfg)
     assert [r["matches"] for r in table] == ["oracle", "frame-nn", "ours"]
     assert all(0.0 <= r[key] <= true_k for r in table for key in ("ncut_truth", "ncut_found"))
+    assert all(0.0 <= r["ncut_truth_cross"] <= r["ncut_truth"] + 1e-12 for r in table)
 
 
 def test_ideal_within_by_hand():
@@ -191,5 +192,13 @@ def test_normalized_cut_by_hand_and_its_minimum_by_brute_force():
                if 0 < sum(l) < 6 else np.inf)
     assert normalized_cut(W, np.array(best)) == pytest.approx(normalized_cut(W, halves))
     assert len(set(np.array(best)[:3])) == 1 and len(set(np.array(best)[3:])) == 1
+    # the cut counted on a part of W, volumes from all of it: the bridge alone carries all of it
+    bridge = np.zeros((6, 6))
+    bridge[2, 3] = bridge[3, 2] = 0.5
+    assert normalized_cut(W, halves, counted=bridge) == pytest.approx(normalized_cut(W, halves))
+    assert normalized_cut(W, halves, counted=W - bridge) == 0.0
+    assert normalized_cut(W, lab, counted=bridge) == pytest.approx(0.5 / W[lab == 1].sum() + 0.5 / W[lab == 2].sum())
     with pytest.raises(InputError, match="5 labels"):
         normalized_cut(W, halves[:5])
+    with pytest.raises(InputError, match="counted"):
+        normalized_cut(W, halves, counted=bridge[:5, :5])

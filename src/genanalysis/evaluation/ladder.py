@@ -169,7 +169,7 @@ def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
             "cross_same": joined / total if total > 0 else float("nan")}
 
 
-def normalized_cut(W, labels: np.ndarray) -> float:
+def normalized_cut(W, labels: np.ndarray, counted=None) -> float:
     """Ncut(A_1..A_K) = Σ_k cut(A_k, rest) / vol(A_k) of a labelling of W's rows (Shi & Malik 2000):
     the objective Stage IV's spectral clustering relaxes. When the truth's value exceeds the
     clustering's, no better optimiser of this objective finds the truth; the affinity is at fault.
@@ -177,6 +177,9 @@ def normalized_cut(W, labels: np.ndarray) -> float:
     Parameters
     ----------
     W : (T, T) symmetric non-negative affinity;  labels : (T,) int, one cluster per row.
+    counted : (T, T), optional: the part of W whose affinity across cluster boundaries is summed
+        in the cuts (e.g. W's cross-shape entries alone, to say how much of the cut they carry);
+        volumes stay W's. Default: W itself.
 
     Returns
     -------
@@ -187,11 +190,14 @@ def normalized_cut(W, labels: np.ndarray) -> float:
     if W.shape != (labels.size, labels.size):
         raise InputError(f"W {W.shape} and {labels.size} labels disagree")
     _, labels = np.unique(labels, return_inverse=True)
+    C = W if counted is None else scipy.sparse.csr_matrix(counted, dtype=np.float64)
+    if C.shape != W.shape:
+        raise InputError(f"counted {C.shape} and W {W.shape} disagree")
     Z = scipy.sparse.csr_matrix((np.ones(labels.size), (np.arange(labels.size), labels)))
-    inside = (Z.T @ W @ Z).diagonal()
+    cut = np.asarray(Z.T @ np.asarray(C.sum(axis=1)).ravel()).ravel() - (Z.T @ C @ Z).diagonal()
     vol = np.asarray(Z.T @ np.asarray(W.sum(axis=1)).ravel()).ravel()
     keep = vol > 0
-    return float(np.sum((vol[keep] - inside[keep]) / vol[keep]))
+    return float(np.sum(cut[keep] / vol[keep]))
 
 
 def ideal_within(block: BlockAffinity, segment_parts: np.ndarray, other: float = 0.0) -> BlockAffinity:
@@ -366,8 +372,9 @@ def _matches(ws: Workspace, col: _Collection) -> dict[str, dict]:
 def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> list[dict]:
     """:func:`affinity_contrast` of Stage IV's block affinity on each rung's matches (oracle,
     frame-nn, ours), on a finished workspace whose inputs carry ground-truth labels, with the
-    :func:`normalized_cut` of the segments' majority true parts (``ncut_truth``) and of Stage
-    IV's clusters at the true K (``ncut_found``)."""
+    :func:`normalized_cut` of the segments' majority true parts (``ncut_truth``; ``ncut_truth_cross``:
+    the share of it carried by the links between shapes) and of Stage IV's clusters at the true K
+    (``ncut_found``)."""
     ws = Workspace(ws)
     cfg = cfg or ws.read_config()
     col = _Collection(ws, cfg)
@@ -376,8 +383,13 @@ def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> li
     for name, corr in _matches(ws, col).items():
         res = cosegment(col.distances, col.segments, [a["points"] for a in col.analyses], corr,
                         num_parts=col.num_parts, **cosegment_options(cfg))
+        C = res.affinity.tocoo()
+        cross = np.repeat(np.arange(len(res.offsets) - 1), np.diff(res.offsets))
+        cross = cross[C.row] != cross[C.col]
+        between = scipy.sparse.csr_matrix((C.data[cross], (C.row[cross], C.col[cross])), shape=C.shape)
         rows.append({"matches": name} | affinity_contrast(res.affinity, res.offsets, parts, adjacency)
                     | {"ncut_truth": normalized_cut(res.affinity, parts),
+                       "ncut_truth_cross": normalized_cut(res.affinity, parts, counted=between),
                        "ncut_found": normalized_cut(res.affinity, np.concatenate(res.segment_labels))})
     return rows
 
