@@ -13,7 +13,7 @@ import trimesh
 from genanalysis.cli import main
 from genanalysis.config import preset
 from genanalysis.errors import ConfigError, InputError, WorkspaceError
-from genanalysis.evaluation.chamfer import chamfer_l2, sample_mesh_points, subsample_points
+from genanalysis.evaluation.chamfer import chamfer_l2, far_from_input, sample_mesh_points, subsample_points
 from genanalysis.evaluation.stage import PROTOCOLS, evaluate_stage
 from genanalysis.io.writers import write_ply
 from genanalysis.model.reconstruct import extract_mesh
@@ -91,6 +91,33 @@ def test_evaluate_stage_on_analytic_reconstructions(tmp_path):
     with open(ws.root / "eval" / "chamfer.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["id"] for r in rows] == ["s1", "s2"] and rows[0]["gt"].endswith("s1.npz")
+
+
+def test_far_from_input_by_hand():
+    cds = {"a": 1.0, "b": 2.0, "c": 3.0, "d": 31.0, "e": 300.0}  # median 3
+    assert far_from_input(cds) == {"e": 300.0, "d": 31.0}  # farthest first
+    assert far_from_input(cds, factor=50) == {"e": 300.0}
+    assert far_from_input({"a": 1.0, "b": 100.0}) == {}  # two shapes: no median to trust
+    assert far_from_input({}) == {}
+    with pytest.raises(InputError, match="factor"):
+        far_from_input(cds, factor=1.0)
+
+
+def test_a_reconstruction_that_lost_its_body_is_named_in_the_summary(tmp_path, capsys):
+    from genanalysis.pipeline import summarize_metrics
+
+    shapes = [(f"s{i}", "sphere", 0.5, "train") for i in range(4)]
+    ws = make_workspace(tmp_path / "ws", shapes=shapes, num_surface=10_000)
+    for i in range(3):
+        write_ply(ws.reconstruction(f"s{i}"), *_sphere_mesh(0.5, 32))
+    write_ply(ws.reconstruction("s3"), *_sphere_mesh(0.1, 32))  # only a small piece is left
+    entry = evaluate_stage(ws, preset("tiny"), "chamfer-l2")
+    assert list(entry["far"]) == ["s3"] and entry["far"]["s3"] == entry["per_shape"]["s3"]
+    assert entry["median"] == pytest.approx(np.median(list(entry["per_shape"].values())))
+    assert "s3: its reconstruction is far from its input" in capsys.readouterr().out
+    summary = summarize_metrics(ws.root)
+    assert "far from their inputs, surface lost: 1 of 4 shapes (s3 (" in summary
+    assert "chamfer-l2 median" in summary
 
 
 def test_ground_truth_from_the_source_mesh_in_input_coordinates(tmp_path):

@@ -122,6 +122,14 @@ def summarize_metrics(workspace: str | Path) -> str:
         value = entry.get("mean", entry.get("value")) if isinstance(entry, dict) else entry
         if isinstance(value, float):
             lines.append(f"{name:<40} {value:.6g}")
+    cd = metrics.get("chamfer-l2")
+    if isinstance(cd, dict) and isinstance(cd.get("median"), float):
+        lines.append(f"{'chamfer-l2 median':<40} {cd['median']:.6g}")
+        far = cd.get("far") or {}
+        if far:
+            shown = ", ".join(f"{i} ({d:.3g})" for i, d in list(far.items())[:3]) + (", ..." if len(far) > 3 else "")
+            lines.append(f"{'':<40} far from their inputs, surface lost: {len(far)} of {len(cd.get('per_shape', {}))} "
+                         f"shapes ({shown})")
     gt = metrics.get("procedural-gt")
     if isinstance(gt, dict):
         if isinstance(gt.get("mean_error"), float):

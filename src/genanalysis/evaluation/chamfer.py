@@ -80,3 +80,29 @@ def subsample_points(points: np.ndarray, count: int = NUM_POINTS, seed: int = 0)
         return pts
     idx = np.random.default_rng(seed).choice(len(pts), count, replace=False)
     return pts[idx]
+
+
+#: A reconstruction whose Chamfer distance exceeds this many times the collection's median has
+#: lost surface its input has (a COSEG vase whose body vanished measured 190 times the median).
+FAR_FACTOR = 10.0
+
+
+def far_from_input(per_shape: dict[str, float], factor: float = FAR_FACTOR, min_shapes: int = 3) -> dict[str, float]:
+    """The shapes whose Chamfer distance exceeds ``factor`` times the median of the collection.
+
+    Parameters
+    ----------
+    per_shape : shape id -> Chamfer distance (normalised frame);  factor : > 1;
+    min_shapes : below this many shapes the median says nothing and nothing is flagged.
+
+    Returns
+    -------
+    {id: distance} of the flagged shapes, farthest first.
+    """
+    if not factor > 1:
+        raise InputError(f"factor = {factor} must be > 1")
+    if len(per_shape) < max(int(min_shapes), 1):
+        return {}
+    limit = factor * float(np.median(list(per_shape.values())))
+    far = {i: float(d) for i, d in per_shape.items() if d > limit}
+    return dict(sorted(far.items(), key=lambda kv: -kv[1]))

@@ -16,7 +16,8 @@ import numpy as np
 
 from genanalysis.config import Config
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
-from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_points, subsample_points
+from genanalysis.evaluation.chamfer import (FAR_FACTOR, NUM_POINTS, chamfer_l2, far_from_input, sample_mesh_points,
+                                           subsample_points)
 from genanalysis.evaluation.coseg_stage import coseg_daenet_protocol, coseg_vote_protocol
 from genanalysis.evaluation.procedural import procedural_gt_protocol
 from genanalysis.evaluation.transfer_stage import label_transfer_protocol, pck_protocol, region_protocol
@@ -65,7 +66,9 @@ def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -
     """``chamfer-l2`` of every reconstruction in WS/reconstructions against its ground truth.
 
     Writes WS/eval/chamfer.csv (id, split, chamfer_l2, gt source) and returns the
-    metrics entry ``{"protocol", "mean", "per_shape", "by_split", "points", "frame", "failed"}``.
+    metrics entry ``{"protocol", "mean", "median", "per_shape", "by_split", "far", "points", "frame",
+    "failed"}``; ``far``: the shapes more than ``FAR_FACTOR`` times the median from their inputs
+    (:func:`~genanalysis.evaluation.chamfer.far_from_input`), which the run's summary names.
     """
     records = ws.records_by_id()
     ids = [i for i in records if ws.reconstruction(i).exists()]
@@ -97,8 +100,13 @@ def chamfer_protocol(ws: Workspace, cfg: Config, gt: str | Path | None = None) -
     for split in sorted({str(r["split"]) for r in rows}):
         vals = [r["chamfer_l2"] for r in rows if str(r["split"]) == split]
         by_split[split] = float(np.mean(vals))
-    return {"protocol": "chamfer-l2", "mean": float(np.mean(list(per_shape.values()))), "per_shape": per_shape,
-            "by_split": by_split, "points": NUM_POINTS, "frame": "normalised", "failed": failed}
+    far = far_from_input(per_shape)
+    for shape_id, cd in far.items():
+        tqdm.write(f"genanalysis: {shape_id}: its reconstruction is far from its input (Chamfer-L2 {cd:.3g}, more "
+                   f"than {FAR_FACTOR:g} times the median): surface was lost")
+    return {"protocol": "chamfer-l2", "mean": float(np.mean(list(per_shape.values()))),
+            "median": float(np.median(list(per_shape.values()))), "per_shape": per_shape, "by_split": by_split,
+            "far": far, "points": NUM_POINTS, "frame": "normalised", "failed": failed}
 
 
 PROTOCOLS: dict[str, Callable[[Workspace, Config, Any], dict[str, Any]]] = {
