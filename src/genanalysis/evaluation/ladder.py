@@ -275,12 +275,15 @@ class _Collection:
             self.segments.append(seg)
         self.num_parts = int(max(len(np.unique(g[g >= 0])) for g in self.gt))
         self.cfg = cfg
+        self._graphs: list | None = None
 
     def affinity_inputs(self) -> tuple[list, np.ndarray, list[np.ndarray]]:
         """What :func:`affinity_contrast` needs of the current segments: the samples' kNN graphs,
         the majority true part of every segment (all shapes in order) and each shape's segment
         adjacency."""
-        graphs = [knn_graph(a["points"], self.cfg.analysis.k) for a in self.analyses]
+        if self._graphs is None:  # the samples do not change; the segments may (bench/stage4_variants.py)
+            self._graphs = [knn_graph(a["points"], self.cfg.analysis.k) for a in self.analyses]
+        graphs = self._graphs
         parts = np.concatenate([segment_parts(seg, t) for seg, t in zip(self.segments, self.truth)])
         adjacency = [segment_adjacency(seg, g, seg.max() + 1) for seg, g in zip(self.segments, graphs)]
         return graphs, parts, adjacency
