@@ -125,6 +125,18 @@ def frame_nn_correspondence(points_a: np.ndarray, points_b: np.ndarray) -> Corre
     return Correspondence(index.astype(np.int64), np.ones(len(points_a)))
 
 
+def between_shapes(W, offsets: np.ndarray) -> scipy.sparse.csr_matrix:
+    """The entries of a block affinity that join segments of two different shapes (the rest zero).
+
+    W : (T, T) segment affinity; offsets : (S + 1,) int row offsets of the shapes. Returns (T, T) csr.
+    """
+    offsets = np.asarray(offsets, np.int64)
+    shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    C = scipy.sparse.coo_matrix(W, dtype=np.float64)
+    cross = shape[C.row] != shape[C.col]
+    return scipy.sparse.csr_matrix((C.data[cross], (C.row[cross], C.col[cross])), shape=C.shape)
+
+
 def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
                       adjacency: Sequence[np.ndarray]) -> dict[str, float]:
     """How well a block affinity tells parts apart.
@@ -159,11 +171,9 @@ def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
     same, other = np.concatenate(same), np.concatenate(other)
     within_same = float(same.mean()) if same.size else float("nan")
     within_other = float(other.mean()) if other.size else float("nan")
-    shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
-    C = W.tocoo()
-    cross = shape[C.row] != shape[C.col]
-    total = float(C.data[cross].sum())
-    joined = float(C.data[cross & (parts[C.row] == parts[C.col])].sum())
+    C = between_shapes(W, offsets).tocoo()
+    total = float(C.data.sum())
+    joined = float(C.data[parts[C.row] == parts[C.col]].sum())
     return {"within_same": within_same, "within_other": within_other,
             "contrast": within_same / within_other if other.size and within_other > 0 else float("nan"),
             "cross_same": joined / total if total > 0 else float("nan")}
@@ -210,13 +220,9 @@ def ideal_within(block: BlockAffinity, segment_parts: np.ndarray, other: float =
     offsets = np.asarray(block.offsets, np.int64)
     if parts.shape != (offsets[-1],):
         raise InputError(f"{parts.size} segment parts for an affinity of {offsets[-1]} segments")
-    shape = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
-    C = scipy.sparse.coo_matrix(block.W)
-    cross = shape[C.row] != shape[C.col]
     within = [scipy.sparse.coo_matrix(np.where(parts[lo:hi, None] == parts[None, lo:hi], 1.0, float(other)))
               for lo, hi in zip(offsets[:-1], offsets[1:])]
-    W = scipy.sparse.block_diag(within, format="csr") + scipy.sparse.csr_matrix(
-        (C.data[cross], (C.row[cross], C.col[cross])), shape=C.shape)
+    W = scipy.sparse.block_diag(within, format="csr") + between_shapes(block.W, offsets)
     W.setdiag(0.0)
     W.eliminate_zeros()
     return BlockAffinity(W=W.tocsr(), offsets=offsets, neighbours=block.neighbours)
@@ -386,10 +392,7 @@ def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> li
     for name, corr in _matches(ws, col).items():
         res = cosegment(col.distances, col.segments, [a["points"] for a in col.analyses], corr,
                         num_parts=col.num_parts, **cosegment_options(cfg))
-        C = res.affinity.tocoo()
-        cross = np.repeat(np.arange(len(res.offsets) - 1), np.diff(res.offsets))
-        cross = cross[C.row] != cross[C.col]
-        between = scipy.sparse.csr_matrix((C.data[cross], (C.row[cross], C.col[cross])), shape=C.shape)
+        between = between_shapes(res.affinity, res.offsets)
         rows.append({"matches": name} | affinity_contrast(res.affinity, res.offsets, parts, adjacency)
                     | {"ncut_truth": normalized_cut(res.affinity, parts),
                        "ncut_truth_cross": normalized_cut(res.affinity, parts, counted=between),
