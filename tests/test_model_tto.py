@@ -120,3 +120,29 @@ def test_cli_tto(workspace, tmp_path, capsys):
     assert main(["tto", "--workspace", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("genanalysis: error: ")
+
+
+def test_reconstruction_uses_the_tto_decoder(workspace):
+    """The meshes (and so their Chamfer distance) come from the decoder Stages II-III read."""
+    from genanalysis.io.mesh import read_triangles
+    from genanalysis.model.checkpoint import load_stage_model, load_trained
+    from genanalysis.model.reconstruct import extract_mesh, reconstruct_stage
+
+    ws, cfg = workspace
+    cfg = dataclasses.replace(cfg, reconstruct=dataclasses.replace(cfg.reconstruct, resolution=24))
+    ws.tto_checkpoint.unlink(missing_ok=True)
+    assert reconstruct_stage(ws, cfg, shape_ids=["d"])["done"] == ["d"]
+    z = torch.from_numpy(np.load(ws.latent("d")))
+    rc = cfg.reconstruct
+    untuned = extract_mesh(load_trained(ws, cfg).decoder, z, 24, rc.chunk, rc.coarse_to_fine,
+                           min_component_fraction=rc.min_component_fraction)
+    assert np.allclose(read_triangles(ws.reconstruction("d"))[0], untuned.vertices, atol=1e-6)
+
+    tto_stage(ws, dataclasses.replace(cfg, tto=dataclasses.replace(cfg.tto, steps=5, lr=1e-2)))
+    assert reconstruct_stage(ws, cfg, shape_ids=["d"])["done"] == ["d"]  # a new decoder: the mesh is redone
+    tuned = extract_mesh(load_stage_model(ws, cfg).decoder, z, 24, rc.chunk, rc.coarse_to_fine,
+                         min_component_fraction=rc.min_component_fraction)
+    vertices = read_triangles(ws.reconstruction("d"))[0]
+    assert vertices.shape == tuned.vertices.shape and np.allclose(vertices, tuned.vertices, atol=1e-5)
+    assert vertices.shape != untuned.vertices.shape or not np.allclose(vertices, untuned.vertices, atol=1e-5)
+    assert reconstruct_stage(ws, cfg, shape_ids=["d"])["skipped"] == ["d"]

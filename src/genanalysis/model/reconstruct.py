@@ -17,7 +17,7 @@ from genanalysis.aaap.surface import grid_mesh
 from genanalysis.config import Config
 from genanalysis.errors import GenAnalysisError, WorkspaceError
 from genanalysis.io.writers import write_ply
-from genanalysis.model.checkpoint import load_trained
+from genanalysis.model.checkpoint import load_stage_model, stage_checkpoint
 from genanalysis.model.device import resolve_device
 from genanalysis.progress import tqdm
 from genanalysis.stage_report import StageReport
@@ -142,7 +142,8 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
                       shard: tuple[int, int] = (0, 1), force: bool = False) -> StageReport:
     """Write WS/reconstructions/<id>.ply (normalised frame) and <id>.json for shapes with a code.
 
-    Default shapes: every id of shapes.json with a file in WS/latents. The JSON holds
+    The decoder is the one Stages II-III read (``tto.pt`` when TTO ran, else ``last.pt``), so the
+    meshes, their Chamfer distance and the later stages see one generator. Default shapes: every id of shapes.json with a file in WS/latents. The JSON holds
     the shape's ``center`` and ``scale`` from shapes.json (to map back to input
     coordinates), ``resolution`` and ``frame: "normalised"``. Existing outputs are
     skipped unless ``force``. A shape that fails (no code, empty level set) is
@@ -156,7 +157,7 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     device = resolve_device(cfg.device)
     records = ws.records_by_id()
     todo = shard_items(ws.coded_ids(shape_ids, "reconstruct"), shard)
-    model = load_trained(ws, cfg, device)
+    model = load_stage_model(ws, cfg, device)
     rc = cfg.reconstruct
     report = StageReport("reconstruct")
     for shape_id in tqdm(todo, desc="reconstruct", disable=not todo):
@@ -185,10 +186,10 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
 
 
 def reconstruction_record(ws: Workspace, cfg: Config, shape_id: str) -> str:
-    """What WS/reconstructions/<id>.ply is made from: the code, the trained decoder and the
-    marching-cubes settings that change the mesh (:mod:`genanalysis.provenance`)."""
+    """What WS/reconstructions/<id>.ply is made from: the code, the decoder Stages II-III use
+    (``tto.pt`` when TTO ran, else ``last.pt``) and the marching-cubes settings that change the mesh (:mod:`genanalysis.provenance`)."""
     settings = {k: v for k, v in dataclasses.asdict(cfg.reconstruct).items() if k != "chunk"}
-    return provenance.record("reconstruction/1", {"code": ws.latent(shape_id), "model": ws.last_checkpoint}, settings)
+    return provenance.record("reconstruction/1", {"code": ws.latent(shape_id), "model": stage_checkpoint(ws)}, settings)
 
 
 def _stored_record(ws: Workspace, shape_id: str) -> str | None:
@@ -213,7 +214,7 @@ def interpolate_stage(ws: Workspace | str | Path, cfg: Config, source: str, targ
     zb = torch.from_numpy(read_latent(ws, target))
     if za.shape != zb.shape:
         raise WorkspaceError(f"codes of {source!r} and {target!r} differ in size", ws.latent(target))
-    model = load_trained(ws, cfg, device)
+    model = load_stage_model(ws, cfg, device)
     folder = Path(out) if out is not None else ws.root / "interpolations" / f"{source}__{target}"
     rc = cfg.reconstruct
     paths = []
