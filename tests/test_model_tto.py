@@ -146,3 +146,29 @@ def test_reconstruction_uses_the_tto_decoder(workspace):
     assert vertices.shape == tuned.vertices.shape and np.allclose(vertices, tuned.vertices, atol=1e-5)
     assert vertices.shape != untuned.vertices.shape or not np.allclose(vertices, untuned.vertices, atol=1e-5)
     assert reconstruct_stage(ws, cfg, shape_ids=["d"])["skipped"] == ["d"]
+
+
+def test_tto_on_all_shapes_keeps_the_training_shapes(workspace):
+    """tto.shapes = "all": the training shapes' data term holds the decoder on them, which the
+    test shapes' alone (the paper's form) lets drift at a high learning rate."""
+    from genanalysis.model.checkpoint import load_trained
+    from genanalysis.model.data import load_samples
+    from genanalysis.model.losses import data_loss
+
+    ws, cfg = workspace
+    model = load_trained(ws, cfg)
+    train = [load_samples(ws.samples(i)) for i in model.train_ids]
+
+    def train_loss(mode):
+        run = dataclasses.replace(cfg, tto=dataclasses.replace(cfg.tto, steps=30, lr=3e-3, shapes=mode))
+        tto_stage(ws, run)
+        tuned = load_trained(ws, cfg, path=ws.tto_checkpoint).decoder
+        with torch.no_grad():
+            return np.mean([float(data_loss(tuned(s.points, z), s.sdf, cfg.train.loss, cfg.train.clamp))
+                            for s, z in zip(train, model.latents)])
+
+    with torch.no_grad():
+        before = np.mean([float(data_loss(model.decoder(s.points, z), s.sdf, cfg.train.loss, cfg.train.clamp))
+                          for s, z in zip(train, model.latents)])
+    drifted, kept = train_loss("test"), train_loss("all")
+    assert kept < before < drifted, (kept, before, drifted)

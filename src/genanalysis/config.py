@@ -184,10 +184,16 @@ class TTOConfig:
 
     enabled: bool = True
     """False skips TTO (the "no TTO" ablation)."""
-    steps: int = 200
-    """Adam steps on the decoder weights."""
+    steps: int = 1500
+    """Adam steps on the decoder weights (the paper preset: 200). On COSEG chairs 200 / 600 / 1500
+    steps of the test shapes alone gave their CD x1e3 6.7 / 5.1 / 3.7 (before TTO 9.5; README)."""
     lr: float = 1e-4
     """Adam learning rate of the decoder weights."""
+    shapes: Literal["test", "all"] = "all"
+    """Whose data term enters: the test shapes' alone (the paper's form, and the paper preset's), or
+    the training shapes' too, as many per step ("all"): the one decoder Stages II-III read for every
+    shape then keeps fitting the training shapes (COSEG chairs, training shapes' CD x1e3: 1.8
+    before TTO, 3.1 after 200 steps of the test shapes alone, 7.5 after 600; 2.0 after 1500 "all")."""
     weight: float = 0.1
     """mu: weight of the regulariser around each test code."""
     weighting: bool = True
@@ -574,6 +580,7 @@ def _paper() -> Config:
         regularizer=RegularizerConfig(num_points=2000, num_directions=8, mu_r=1.0, mu_s=1.0, every=1,
                                       normalize="none"),
         fit=FitConfig(steps=800, samples_per_step=8192),
+        tto=TTOConfig(steps=200, shapes="test"),
         reconstruct=ReconstructConfig(resolution=256),
         analysis=AnalysisConfig(num_points=2000, num_fields=20),
         match=MatchConfig(num_steps=5, neighbours=10, projection_iterations=8, refresh_energy=True),

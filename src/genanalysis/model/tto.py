@@ -6,7 +6,9 @@ with w(z) = exp(-|z - z_S0|^2 / (2 c2^2)) (or 1 for the "no weighting" ablation)
 c1 = median over the test shapes of the distance from z_S0 to the nearest training
 code, c2 = c1 / 3 and mu = ``tto.weight``. The ball integral of the paper is
 estimated by Monte Carlo over z uniform in the ball (its volume is a constant folded
-into mu). The codes stay fixed; the fine-tuned weights are written to
+into mu). With ``tto.shapes = "all"`` the training shapes' data term (their trained codes, as
+many shapes per step) enters beside the test shapes', so the one decoder that Stages II-III read
+for every shape keeps fitting the training shapes. The codes stay fixed; the fine-tuned weights are written to
 ``WS/checkpoints/tto.pt`` and the trained ``last.pt`` is left intact.
 """
 
@@ -53,7 +55,8 @@ def ball_radius(codes: torch.Tensor, train_codes: torch.Tensor) -> float:
 
 
 def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: list, train_codes: torch.Tensor,
-                       cfg: Config, generator: torch.Generator, progress: bool = True) -> TTOResult:
+                       cfg: Config, generator: torch.Generator, progress: bool = True,
+                       kept: tuple[torch.Tensor, list] | None = None) -> TTOResult:
     """Fine-tune ``decoder`` in place on the test shapes (codes fixed).
 
     Parameters
@@ -64,6 +67,8 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
     train_codes : (S, q) training codes (for c1).
     cfg : full config (``tto``, ``regularizer`` for r's settings, ``train`` for the data term).
     generator : CPU generator of every random draw.
+    kept : (codes (S', q), S' ShapeSamples) of shapes whose data term enters each step beside the
+        test shapes' (as many of them per step, no regulariser around them): ``tto.shapes = "all"``.
     """
 
     tc = cfg.tto
@@ -83,6 +88,11 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
         pts, sdf = draw_batch(samples, idx, cfg.train.samples_per_shape, generator)
         pred = decoder(pts.to(param), codes[idx.to(param.device)][:, None, :])
         l_data = data_loss(pred, sdf.to(param), cfg.train.loss, cfg.train.clamp)
+        if kept is not None and len(kept[1]):
+            kidx = torch.randperm(len(kept[1]), generator=generator)[:batch]
+            kpts, ksdf = draw_batch(kept[1], kidx, cfg.train.samples_per_shape, generator)
+            kpred = decoder(kpts.to(param), kept[0].to(param)[kidx.to(param.device)][:, None, :])
+            l_data = (l_data + data_loss(kpred, ksdf.to(param), cfg.train.loss, cfg.train.clamp)) / 2
         l_reg = torch.zeros((), dtype=param.dtype, device=param.device)
         for _ in range(tc.latents_per_step):
             t = int(idx[torch.randint(len(idx), (), generator=generator)])
@@ -163,7 +173,11 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
         if len(s.surface) == 0:
             raise WorkspaceError("samples hold no surface_points, which TTO needs", ws.samples(i))
     gen = torch.Generator().manual_seed(cfg.tto.seed)
-    result = test_time_optimize(model.decoder, codes, samples, model.latents, cfg, gen)
+    kept = None
+    if cfg.tto.shapes == "all":
+        train_samples = [load_samples(ws.samples(i)) for i in model.train_ids]
+        kept = (model.latents.cpu(), train_samples)
+    result = test_time_optimize(model.decoder, codes, samples, model.latents, cfg, gen, kept=kept)
 
     state = load_checkpoint(ws.last_checkpoint, cfg)
     state["decoder"] = {k: v.detach().cpu() for k, v in model.decoder.state_dict().items()}

@@ -1,0 +1,93 @@
+"""Reconstruction quality of a finished workspace's test and training shapes under TTO settings.
+
+    python bench/tto.py WS [--variants untuned,200:test,1500:test,1500:all] [--limit N]
+
+The workspace must hold a trained decoder, fitted test codes and its samples; it is only read.
+Each variant is ``untuned`` (the trained decoder, ``last.pt``) or ``STEPS:SHAPES`` (TTO from the
+trained decoder with ``tto.steps = STEPS`` and ``tto.shapes = SHAPES``, the workspace's other
+settings). Every test and training shape is then reconstructed with that decoder and its
+Chamfer-L2 to its input (the ``chamfer-l2`` protocol: 10,000 points, normalised frame) printed
+per split: TTO's aim is the test shapes, and since Stages II-III read every shape through the
+one tuned decoder, the training shapes must not lose theirs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+
+import numpy as np
+import torch
+
+from genanalysis.config import load_config
+from genanalysis.errors import GenAnalysisError
+from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_points
+from genanalysis.evaluation.stage import ground_truth_points
+from genanalysis.evaluation.table import format_table
+from genanalysis.model.checkpoint import load_trained
+from genanalysis.model.data import load_samples, select_shapes
+from genanalysis.model.reconstruct import extract_mesh, read_latent
+from genanalysis.model.tto import test_time_optimize
+from genanalysis.workspace import Workspace
+
+
+def chamfers(decoder, codes: dict, truth: dict, rc) -> np.ndarray:
+    """Chamfer-L2 of each shape's reconstruction (NaN where its level set is empty)."""
+    out = []
+    for shape_id, z in codes.items():
+        try:
+            mesh = extract_mesh(decoder, torch.as_tensor(z), rc.resolution, rc.chunk, rc.coarse_to_fine,
+                                rc.largest_component, min_component_fraction=rc.min_component_fraction)
+            out.append(chamfer_l2(sample_mesh_points(mesh.vertices, mesh.faces, NUM_POINTS, 0), truth[shape_id]))
+        except GenAnalysisError as err:  # an empty level set is a result here, not a stop
+            print(f"{shape_id}: {err}")
+            out.append(float("nan"))
+    return np.asarray(out)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("workspace")
+    p.add_argument("--variants", default="untuned,200:test,1500:test,1500:all")
+    p.add_argument("--limit", type=int, default=None, help="first N shapes of each split")
+    args = p.parse_args()
+    ws = Workspace(args.workspace)
+    cfg = load_config(ws.root / "config.json")
+    records = ws.records_by_id()
+    trained = load_trained(ws, cfg)
+    splits = {"test": [str(r["id"]) for r in select_shapes(ws, split="test")][:args.limit],
+              "train": list(trained.train_ids)[:args.limit]}
+    codes = {split: {i: read_latent(ws, i) for i in ids} for split, ids in splits.items()}
+    truth = {i: ground_truth_points(ws, records[i])[0] for ids in splits.values() for i in ids}
+    test_ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
+    test_codes = torch.as_tensor(np.stack([read_latent(ws, i) for i in test_ids]))
+    test_samples = [load_samples(ws.samples(i)) for i in test_ids]
+    rows = []
+    for variant in [v for v in args.variants.split(",") if v]:
+        t0 = time.perf_counter()
+        decoder = trained.decoder
+        if variant != "untuned":
+            steps, shapes = variant.split(":")
+            run = copy.deepcopy(cfg)
+            run.tto.steps, run.tto.shapes = int(steps), shapes
+            decoder = copy.deepcopy(trained.decoder)
+            kept = None
+            if shapes == "all":
+                kept = (trained.latents, [load_samples(ws.samples(i)) for i in trained.train_ids])
+            test_time_optimize(decoder, test_codes, test_samples, trained.latents, run,
+                               torch.Generator().manual_seed(run.tto.seed), progress=False, kept=kept)
+        tuned = time.perf_counter() - t0
+        row = {"variant": variant}
+        for split in splits:
+            cd = chamfers(decoder, codes[split], truth, cfg.reconstruct) * 1e3
+            row |= {f"{split} CD x1e3 mean": float(np.nanmean(cd)), f"{split} median": float(np.nanmedian(cd))}
+        row |= {"TTO s": tuned}
+        rows.append(row)
+        print(f"{variant}: done in {time.perf_counter() - t0:.0f} s", flush=True)
+    print(f"\n{ws.root}: {len(splits['test'])} test, {len(splits['train'])} training shapes")
+    print(format_table(rows, floatfmt=".2f"))
+
+
+if __name__ == "__main__":
+    main()
