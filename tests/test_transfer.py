@@ -206,6 +206,30 @@ def test_missing_matches_are_run(ws, tmp_path):
     assert report.done == [ids[1]] and cws.match(ids[0], ids[1]).exists()
 
 
+def test_out_of_date_matches_are_redone_keeping_their_purpose(ws, tmp_path):
+    """A match made from another decoder, analysis or setting is not read as if it were current."""
+    from genanalysis.matching.stage import match_purpose, match_stale
+    from genanalysis.transfer.stage import ensure_matches
+
+    ids = [r["id"] for r in ws.read_shapes()]
+    cws = _copy(ws, tmp_path)
+    cfg = _tcfg()
+    pair = (ids[0], ids[1])
+    assert ensure_matches(cws, cfg, [pair]) == {}  # made current once (the fixture's max_residual differs)
+    before = cws.match(*pair).read_bytes()
+    assert ensure_matches(cws, cfg, [pair]) == {} and cws.match(*pair).read_bytes() == before  # current: kept
+    changed = _tcfg()
+    changed.match.projection_tol = cfg.match.projection_tol / 2  # changes what a match is made from
+    assert match_stale(cws, changed, *pair)
+    offline = _tcfg()
+    offline.match.projection_tol = changed.match.projection_tol
+    offline.transfer.run_missing = False
+    failed = ensure_matches(cws, offline, [pair])
+    assert "out of date" in failed[pair] and str(cws.match(*pair)) in failed[pair]
+    assert ensure_matches(cws, changed, [pair]) == {} and not match_stale(cws, changed, *pair)
+    assert match_purpose(cws.match(*pair)) == "match"  # a Stage III pair stays one
+
+
 # ------------------------------------------------------------------ keypoints and attributes
 def test_transfer_keypoints_command(ws, tmp_path, capsys):
     ids = [r["id"] for r in ws.read_shapes()]

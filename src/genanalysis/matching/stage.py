@@ -166,7 +166,7 @@ def match_record(ws: Workspace, cfg: Config, source: str, target: str) -> str:
                                          "model": stage_checkpoint(ws)}, settings)
 
 
-def _stale(ws: Workspace, cfg: Config, source: str, target: str) -> bool:
+def match_stale(ws: Workspace, cfg: Config, source: str, target: str) -> bool:
     """No readable match file yet, or one made from other inputs or settings."""
     return provenance.stored_in_npz(ws.match(source, target)) != match_record(ws, cfg, source, target)
 
@@ -300,7 +300,7 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
             raise WorkspaceError(f"unknown shape id(s): {', '.join(unknown)}", ws.shapes_json)
     todo = shard_items(list(pairs), shard)
     report = StageReport("match", details={"pairs": [f"{a}:{b}" for a, b in pairs], "max_residual": None})
-    pending = [p for p in todo if force or _stale(ws, cfg, *p)]
+    pending = [p for p in todo if force or match_stale(ws, cfg, *p)]
     if purpose == "match":
         for a, b in todo:
             if (a, b) not in pending and match_purpose(ws.match(a, b)) != "match":

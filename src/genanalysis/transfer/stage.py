@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from genanalysis.analysis.stage import read_analysis
 from genanalysis.config import Config, MatchConfig
 from genanalysis.errors import ConfigError, GenAnalysisError, InputError, WorkspaceError
-from genanalysis.matching.stage import match_stage, read_correspondence
+from genanalysis.matching.stage import match_purpose, match_stage, match_stale, read_correspondence
 from genanalysis.progress import tqdm
 from genanalysis.sdf.normalize import from_frame, to_frame
 from genanalysis.segmentation.stage import input_labels, read_input_shape
@@ -105,26 +105,34 @@ def _analysis(ws: Workspace, shape_id: str) -> dict[str, np.ndarray]:
 
 
 def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> dict[tuple[str, str], str]:
-    """Make sure every pair (source != target) has a match file; returns pair -> failure message.
+    """Make sure every pair (source != target) has an up-to-date match file; returns pair -> failure message.
 
-    Missing pairs are matched now when ``cfg.transfer.run_missing``, else reported as
-    missing, with the match file's path in the message. Unless ``match.correspondence`` is
-    "paper", the matches back (target -> source) are made too, so the round trip can be checked.
+    Missing pairs, and pairs whose match was made from other analyses, codes, decoder or settings
+    (a rerun of an earlier stage), are matched now when ``cfg.transfer.run_missing``, else
+    reported, with the match file's path in the message. A redone Stage III pair keeps its
+    purpose. Unless ``match.correspondence`` is "paper", the matches back (target -> source) are
+    made too, so the round trip can be checked.
     """
     wanted = list(pairs) + ([(b, a) for a, b in pairs] if cfg.match.correspondence != "paper" else [])
-    missing = [p for p in dict.fromkeys(wanted) if p[0] != p[1] and not ws.match(*p).exists()]
+    missing = [p for p in dict.fromkeys(wanted) if p[0] != p[1] and match_stale(ws, cfg, *p)]
     failed: dict[tuple[str, str], str] = {}
     if not missing:
         return failed
     if not cfg.transfer.run_missing:
         for a, b in missing:
-            failed[(a, b)] = f"{ws.match(a, b)}: no match {a} -> {b} (run `genanalysis match --pairs {a}:{b}`)"
+            state = "out of date" if ws.match(a, b).exists() else "missing"
+            failed[(a, b)] = f"{ws.match(a, b)}: match {a} -> {b} {state} (run `genanalysis match --pairs {a}:{b}`)"
         return failed
 
-    report = match_stage(ws, cfg, pairs=missing, purpose="transfer")
-    for a, b in missing:
-        if not ws.match(a, b).exists():
-            failed[(a, b)] = report.failed.get(f"{a}:{b}", f"{ws.match(a, b)}: match {a} -> {b} failed")
+    by_purpose: dict[str, list[tuple[str, str]]] = {}
+    for pair in missing:
+        purpose = match_purpose(ws.match(*pair)) if ws.match(*pair).exists() else "transfer"
+        by_purpose.setdefault(purpose, []).append(pair)
+    reports = {purpose: match_stage(ws, cfg, pairs=todo, purpose=purpose) for purpose, todo in by_purpose.items()}
+    for purpose, todo in by_purpose.items():
+        for a, b in todo:
+            if match_stale(ws, cfg, a, b):
+                failed[(a, b)] = reports[purpose].failed.get(f"{a}:{b}", f"{ws.match(a, b)}: match {a} -> {b} failed")
     return failed
 
 
