@@ -143,8 +143,8 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     """Write WS/reconstructions/<id>.ply (normalised frame) and <id>.json for shapes with a code.
 
     The decoder is the one Stages II-III read (``tto.pt`` when TTO ran, else ``last.pt``), so the
-    meshes, their Chamfer distance and the later stages see one generator. Default shapes: every id of shapes.json with a file in WS/latents. The JSON holds
-    the shape's ``center`` and ``scale`` from shapes.json (to map back to input
+    meshes, their Chamfer distance and the later stages see one generator. Default shapes: every
+    id of shapes.json with a file in WS/latents. The JSON holds the shape's ``center`` and ``scale`` from shapes.json (to map back to input
     coordinates), ``resolution`` and ``frame: "normalised"``. Existing outputs are
     skipped unless ``force``. A shape that fails (no code, empty level set) is
     reported and skipped.
@@ -187,7 +187,8 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
 
 def reconstruction_record(ws: Workspace, cfg: Config, shape_id: str) -> str:
     """What WS/reconstructions/<id>.ply is made from: the code, the decoder Stages II-III use
-    (``tto.pt`` when TTO ran, else ``last.pt``) and the marching-cubes settings that change the mesh (:mod:`genanalysis.provenance`)."""
+    (``tto.pt`` when TTO ran, else ``last.pt``) and the marching-cubes settings that change the
+    mesh (:mod:`genanalysis.provenance`)."""
     settings = {k: v for k, v in dataclasses.asdict(cfg.reconstruct).items() if k != "chunk"}
     return provenance.record("reconstruction/1", {"code": ws.latent(shape_id), "model": stage_checkpoint(ws)}, settings)
 

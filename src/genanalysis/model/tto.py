@@ -8,8 +8,8 @@ code, c2 = c1 / 3 and mu = ``tto.weight``. The ball integral of the paper is
 estimated by Monte Carlo over z uniform in the ball (its volume is a constant folded
 into mu). With ``tto.shapes = "all"`` the training shapes' data term (their trained codes, as
 many shapes per step) enters beside the test shapes', so the one decoder that Stages II-III read
-for every shape keeps fitting the training shapes. The codes stay fixed; the fine-tuned weights are written to
-``WS/checkpoints/tto.pt`` and the trained ``last.pt`` is left intact.
+for every shape keeps fitting the training shapes. The codes stay fixed; the fine-tuned weights
+are written to ``WS/checkpoints/tto.pt`` and the trained ``last.pt`` is left intact.
 """
 
 from __future__ import annotations
