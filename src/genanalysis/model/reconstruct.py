@@ -144,10 +144,10 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
 
     The decoder is the one Stages II-III read (``tto.pt`` when TTO ran, else ``last.pt``), so the
     meshes, their Chamfer distance and the later stages see one generator. Default shapes: every
-    id of shapes.json with a file in WS/latents. The JSON holds the shape's ``center`` and ``scale`` from shapes.json (to map back to input
-    coordinates), ``resolution`` and ``frame: "normalised"``. Existing outputs are
-    skipped unless ``force``. A shape that fails (no code, empty level set) is
-    reported and skipped.
+    id of shapes.json with a file in WS/latents. The JSON holds the shape's ``center`` and
+    ``scale`` from shapes.json (to map back to input coordinates), ``resolution`` and
+    ``frame: "normalised"``. Existing outputs are skipped unless ``force``. A shape that fails
+    (no code, empty level set) is reported and skipped.
 
     Returns
     -------
