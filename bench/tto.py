@@ -61,6 +61,8 @@ def main() -> None:
     codes = {split: {i: read_latent(ws, i) for i in ids} for split, ids in splits.items()}
     truth = {i: ground_truth_points(ws, records[i])[0] for ids in splits.values() for i in ids}
     test_ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
+    if not test_ids:
+        raise SystemExit(f"{ws.root}: no test shapes, so no TTO to measure")
     test_codes = torch.as_tensor(np.stack([read_latent(ws, i) for i in test_ids]))
     test_samples = [load_samples(ws.samples(i)) for i in test_ids]
     rows = []
