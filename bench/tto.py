@@ -61,8 +61,6 @@ def main() -> None:
     codes = {split: {i: read_latent(ws, i) for i in ids} for split, ids in splits.items()}
     truth = {i: ground_truth_points(ws, records[i])[0] for ids in splits.values() for i in ids}
     test_ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
-    if not test_ids:
-        raise SystemExit(f"{ws.root}: no test shapes, so no TTO to measure")
     test_codes = torch.as_tensor(np.stack([read_latent(ws, i) for i in test_ids]))
     test_samples = [load_samples(ws.samples(i)) for i in test_ids]
     rows = []
@@ -92,4 +90,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except GenAnalysisError as err:  # e.g. a workspace without test shapes: one line, no traceback
+        raise SystemExit(f"bench/tto.py: {err}") from None
