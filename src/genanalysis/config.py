@@ -186,14 +186,15 @@ class TTOConfig:
     """False skips TTO (the "no TTO" ablation)."""
     steps: int = 1500
     """Adam steps on the decoder weights (the paper preset: 200). On COSEG chairs 200 / 600 / 1500
-    steps of the test shapes alone gave their CD x1e3 6.7 / 5.1 / 3.7 (before TTO 9.5; README)."""
+    steps of the test shapes alone gave their CD x1e3 6.7 / 5.3 / 3.4 (before TTO 9.5; README)."""
     lr: float = 1e-4
     """Adam learning rate of the decoder weights."""
     shapes: Literal["test", "all"] = "all"
     """Whose data term enters: the test shapes' alone (the paper's form, and the paper preset's), or
     the training shapes' too, as many per step ("all"): the one decoder Stages II-III read for every
     shape then keeps fitting the training shapes (COSEG chairs, training shapes' CD x1e3: 1.8
-    before TTO, 3.1 after 200 steps of the test shapes alone, 7.5 after 600; 2.0 after 1500 "all")."""
+    before TTO; 3.1 / 9.9 / 24 after 200 / 600 / 1500 steps of the test shapes alone; 1.8 after
+    1500 steps "all", whose test shapes get 4.8)."""
     weight: float = 0.1
     """mu: weight of the regulariser around each test code."""
     weighting: bool = True
