@@ -63,6 +63,7 @@ def main() -> None:
     test_ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
     test_codes = torch.as_tensor(np.stack([read_latent(ws, i) for i in test_ids]))
     test_samples = [load_samples(ws.samples(i)) for i in test_ids]
+    train_term = (trained.latents, [load_samples(ws.samples(i)) for i in trained.train_ids])
     rows = []
     for variant in [v for v in args.variants.split(",") if v]:
         t0 = time.perf_counter()
@@ -72,11 +73,9 @@ def main() -> None:
             run = copy.deepcopy(cfg)
             run.tto.steps, run.tto.shapes = int(steps), shapes
             decoder = copy.deepcopy(trained.decoder)
-            kept = None
-            if shapes == "all":
-                kept = (trained.latents, [load_samples(ws.samples(i)) for i in trained.train_ids])
             test_time_optimize(decoder, test_codes, test_samples, trained.latents, run,
-                               torch.Generator().manual_seed(run.tto.seed), progress=False, kept=kept)
+                               torch.Generator().manual_seed(run.tto.seed), progress=False,
+                               kept=train_term if shapes == "all" else None)
         tuned = time.perf_counter() - t0
         row = {"variant": variant}
         for split in splits:

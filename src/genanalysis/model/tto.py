@@ -82,16 +82,17 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
     decoder.requires_grad_(True)
     opt = torch.optim.Adam(decoder.parameters(), lr=tc.lr)
     batch = max(1, min(tc.shapes_per_step, len(codes)))
+    kept_codes, kept_samples = (kept[0].to(param), kept[1]) if kept is not None and len(kept[1]) else (None, [])
     log: list[dict[str, float]] = []
     for step in tqdm(range(1, tc.steps + 1), desc="tto", disable=not progress, mininterval=1.0):
         idx = torch.randperm(len(codes), generator=generator)[:batch]
         pts, sdf = draw_batch(samples, idx, cfg.train.samples_per_shape, generator)
         pred = decoder(pts.to(param), codes[idx.to(param.device)][:, None, :])
         l_data = data_loss(pred, sdf.to(param), cfg.train.loss, cfg.train.clamp)
-        if kept is not None and len(kept[1]):
-            kidx = torch.randperm(len(kept[1]), generator=generator)[:batch]
-            kpts, ksdf = draw_batch(kept[1], kidx, cfg.train.samples_per_shape, generator)
-            kpred = decoder(kpts.to(param), kept[0].to(param)[kidx.to(param.device)][:, None, :])
+        if kept_codes is not None:
+            kidx = torch.randperm(len(kept_samples), generator=generator)[:batch]
+            kpts, ksdf = draw_batch(kept_samples, kidx, cfg.train.samples_per_shape, generator)
+            kpred = decoder(kpts.to(param), kept_codes[kidx.to(param.device)][:, None, :])
             l_data = (l_data + data_loss(kpred, ksdf.to(param), cfg.train.loss, cfg.train.clamp)) / 2
         l_reg = torch.zeros((), dtype=param.dtype, device=param.device)
         for _ in range(tc.latents_per_step):
