@@ -1,11 +1,12 @@
 """Reconstruction quality of a finished workspace's test and training shapes under TTO settings.
 
-    python bench/tto.py WS [--variants untuned,200:test,1500:test,1500:all] [--limit N]
+    python bench/tto.py WS [--variants untuned,stored,200:test,1500:test,1500:all] [--limit N]
 
 The workspace must hold a trained decoder, fitted test codes and its samples; it is only read.
-Each variant is ``untuned`` (the trained decoder, ``last.pt``) or ``STEPS:SHAPES`` (TTO from the
-trained decoder with ``tto.steps = STEPS`` and ``tto.shapes = SHAPES``, the workspace's other
-settings). Every test and training shape is then reconstructed with that decoder and its
+Each variant is ``untuned`` (the trained decoder, ``last.pt``), ``stored`` (the decoder the
+workspace's Stages II-III read: ``tto.pt`` when TTO ran) or ``STEPS:SHAPES[:KEY=VALUE...]`` (TTO
+from the trained decoder with ``tto.steps = STEPS``, ``tto.shapes = SHAPES`` and further ``tto``
+settings, e.g. ``1500:all:schedule=cosine:lr=3e-4``; the workspace's other settings). Every test and training shape is then reconstructed with that decoder and its
 Chamfer-L2 to its input (the ``chamfer-l2`` protocol: 10,000 points, normalised frame) printed
 per split: TTO's aim is the test shapes, and since Stages II-III read every shape through the
 one tuned decoder, the training shapes must not lose theirs.
@@ -20,12 +21,12 @@ import time
 import numpy as np
 import torch
 
-from genanalysis.config import load_config
+from genanalysis.config import apply_overrides, load_config
 from genanalysis.errors import GenAnalysisError
 from genanalysis.evaluation.chamfer import NUM_POINTS, chamfer_l2, sample_mesh_points
 from genanalysis.evaluation.stage import ground_truth_points
 from genanalysis.evaluation.table import format_table
-from genanalysis.model.checkpoint import load_trained
+from genanalysis.model.checkpoint import load_stage_model, load_trained
 from genanalysis.model.data import load_samples, select_shapes
 from genanalysis.model.reconstruct import extract_mesh, read_latent
 from genanalysis.model.tto import test_time_optimize
@@ -49,7 +50,7 @@ def chamfers(decoder, codes: dict, truth: dict, rc) -> np.ndarray:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("workspace")
-    p.add_argument("--variants", default="untuned,200:test,1500:test,1500:all")
+    p.add_argument("--variants", default="untuned,stored,200:test,1500:test,1500:all")
     p.add_argument("--limit", type=int, default=None, help="first N shapes of each split")
     args = p.parse_args()
     ws = Workspace(args.workspace)
@@ -68,10 +69,11 @@ def main() -> None:
     for variant in [v for v in args.variants.split(",") if v]:
         t0 = time.perf_counter()
         decoder = trained.decoder
-        if variant != "untuned":
-            steps, shapes = variant.split(":")
-            run = copy.deepcopy(cfg)
-            run.tto.steps, run.tto.shapes = int(steps), shapes
+        if variant == "stored":
+            decoder = load_stage_model(ws, cfg).decoder
+        elif variant != "untuned":
+            steps, shapes, *settings = variant.split(":")
+            run = apply_overrides(cfg, [f"tto.steps={steps}", f"tto.shapes={shapes}"] + [f"tto.{s}" for s in settings])
             decoder = copy.deepcopy(trained.decoder)
             test_time_optimize(decoder, test_codes, test_samples, trained.latents, run,
                                torch.Generator().manual_seed(run.tto.seed), progress=False,

@@ -172,3 +172,23 @@ def test_tto_on_all_shapes_keeps_the_training_shapes(workspace):
                           for s, z in zip(train, model.latents)])
     drifted, kept = train_loss("test"), train_loss("all")
     assert kept < before < drifted, (kept, before, drifted)
+
+
+@pytest.mark.parametrize("schedule", ["constant", "cosine"])
+def test_tto_learning_rate_schedule(workspace, schedule):
+    """Step t of T runs at lr (constant) or lr (1 + cos(pi (t - 1) / T)) / 2 (cosine)."""
+    from genanalysis.model.checkpoint import load_trained
+    from genanalysis.model.data import load_samples
+    from genanalysis.model.reconstruct import read_latent
+    from genanalysis.model.tto import test_time_optimize
+
+    ws, cfg = workspace
+    model = load_trained(ws, cfg)
+    test = ["d", "e"]
+    codes = torch.as_tensor(np.stack([read_latent(ws, i) for i in test]))
+    run = dataclasses.replace(cfg, tto=dataclasses.replace(cfg.tto, steps=6, lr=2e-4, schedule=schedule))
+    result = test_time_optimize(model.decoder, codes, [load_samples(ws.samples(i)) for i in test], model.latents,
+                                run, torch.Generator().manual_seed(0), progress=False)
+    t = np.arange(6)
+    expected = np.full(6, 2e-4) if schedule == "constant" else 2e-4 * (1 + np.cos(np.pi * t / 6)) / 2
+    np.testing.assert_allclose([row["lr"] for row in result.log], expected, rtol=1e-9)

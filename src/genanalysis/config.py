@@ -189,6 +189,8 @@ class TTOConfig:
     steps of the test shapes alone gave their CD x1e3 6.7 / 5.3 / 3.4 (before TTO 9.5; README)."""
     lr: float = 1e-4
     """Adam learning rate of the decoder weights."""
+    schedule: Literal["constant", "cosine"] = "constant"
+    """Learning rate over the steps: ``lr`` throughout, or ``lr`` annealed to 0 on a half cosine."""
     shapes: Literal["test", "all"] = "all"
     """Whose data term enters: the test shapes' alone (the paper's form, and the paper preset's), or
     the training shapes' too, as many per step ("all"): the one decoder Stages II-III read for every

@@ -45,7 +45,7 @@ class TTOResult(NamedTuple):
     c2: float
     """Width of the Gaussian weight."""
     log: list[dict[str, float]]
-    """Per step: step, data, reg (weighted mean of r), total."""
+    """Per step: step, data, reg (weighted mean of r), total, lr (the step's learning rate)."""
 
 
 def ball_radius(codes: torch.Tensor, train_codes: torch.Tensor) -> float:
@@ -81,6 +81,7 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
     c2 = c1 / 3.0
     decoder.requires_grad_(True)
     opt = torch.optim.Adam(decoder.parameters(), lr=tc.lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, tc.steps) if tc.schedule == "cosine" else None
     batch = max(1, min(tc.shapes_per_step, len(codes)))
     kept_codes, kept_samples = (kept[0].to(param), kept[1]) if kept is not None and len(kept[1]) else (None, [])
     log: list[dict[str, float]] = []
@@ -109,10 +110,13 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
         if not all(math.isfinite(v) for v in values):
             raise TrainingError(f"TTO loss became non-finite at step {step} (data={values[0]:.4g}, "
                                 f"reg={values[1]:.4g}); lower tto.lr or tto.weight", "tto")
+        lr = opt.param_groups[0]["lr"]
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()
-        log.append({"step": step, "data": values[0], "reg": values[1], "total": values[2]})
+        if schedule is not None:
+            schedule.step()
+        log.append({"step": step, "data": values[0], "reg": values[1], "total": values[2], "lr": lr})
     decoder.requires_grad_(False)
     return TTOResult(c1, c2, log)
 
@@ -187,7 +191,7 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
                     "provenance": tto_record(ws, cfg, ids)}
     atomic_torch_save(ws.tto_checkpoint, state)
     text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=["step", "data", "reg", "total"])
+    writer = csv.DictWriter(text, fieldnames=["step", "data", "reg", "total", "lr"])
     writer.writeheader()
     writer.writerows(result.log)
     atomic_write_text(ws.logs_dir / "tto.csv", text.getvalue())
