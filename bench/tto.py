@@ -85,7 +85,8 @@ def main() -> None:
             row |= {f"{split} CD x1e3 mean": float(np.nanmean(cd)), f"{split} median": float(np.nanmedian(cd))}
         row |= {"TTO s": tuned}
         rows.append(row)
-        print(f"{variant}: done in {time.perf_counter() - t0:.0f} s", flush=True)
+        print(f"{variant}: " + ", ".join(f"{k} {v:.2f}" for k, v in row.items() if k != "variant")
+              + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(f"\n{ws.root}: {len(splits['test'])} test, {len(splits['train'])} training shapes")
     print(format_table(rows, floatfmt=".2f"))
 

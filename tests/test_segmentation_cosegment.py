@@ -249,6 +249,22 @@ def test_block_affinity_against_a_hand_computed_case():
     assert np.all(np.diag(W) == 0)
 
 
+
+@pytest.mark.parametrize("p", [1.0, 2.0])
+def test_within_exponent_sharpens_the_kernel_by_hand(p):
+    # one sample per segment on a path 0 - 1 - 2: the adjacent D_O are 1 and 2, so sigma = 1.5
+    D = np.array([[0, 1, 3], [1, 0, 2], [3, 2, 0]], float)
+    chain = scipy.sparse.csr_matrix(np.eye(3, k=1) + np.eye(3, k=-1))
+    W = block_affinity([D], [np.arange(3)], [chain], {}, within_exponent=p).W.toarray()
+    kernel = lambda d: np.exp(-((d / 1.5) ** (2 * p)) / 2)  # noqa: E731
+    np.testing.assert_allclose(W, [[0, kernel(1), kernel(3)], [kernel(1), 0, kernel(2)],
+                                   [kernel(3), kernel(2), 0]], rtol=1e-12)
+    if p > 1:  # nearer than sigma: the affinity rises; farther: it falls; the contrast grows
+        gauss = block_affinity([D], [np.arange(3)], [chain], {}).W.toarray()
+        assert W[0, 1] > gauss[0, 1] and W[1, 2] < gauss[1, 2] and W[0, 2] < gauss[0, 2]
+    with pytest.raises(ConfigError, match="within_exponent"):
+        block_affinity([D], [np.arange(3)], [chain], {}, within_exponent=0.0)
+
 def test_fps_radii_against_brute_force():
     rng = np.random.default_rng(3)
     X = rng.normal(size=(40, 4))

@@ -352,6 +352,9 @@ class SegmentConfig:
     input_smoothness: float = 3.0
     """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
     mesh's concave creases (0: no graph cut)."""
+    within_exponent: float = 1.0
+    """p of the within-shape affinity exp(−(D_O / σ̄)^(2p) / 2) between the segments of one shape
+    (1: the paper's Gaussian; larger: a sharper kernel, README)."""
     mirror_weight: float = 0.0
     """Weight of the within-shape links from each segment to its mirror image's segments, across the
     collection's planes of mirror symmetry among x, y, z = 0 of the normalised frame (0: none, the

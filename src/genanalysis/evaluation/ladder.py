@@ -321,7 +321,7 @@ class _Collection:
         sc = self.cfg.segment
         graphs, parts, _ = self.affinity_inputs()
         block = block_affinity(self.distances, self.segments, graphs, correspondences, sc.num_similar,
-                               sc.cross_weight)
+                               sc.cross_weight, within_exponent=sc.within_exponent)
         res = cluster_segments(ideal_within(block, parts, other), self.segments, num_parts,
                                **clustering_options(self.cfg))
         return res.sample_labels, int(res.num_parts)

@@ -1,9 +1,12 @@
 """Block affinity between the over-segments of a collection (DESIGN §8.2, Algorithm 1).
 
 Rows and columns are the segments of all shapes, shape after shape.  Diagonal
-block of shape i:   W_ii(s, s') = exp(−D_O(s, s')² / (2 σ̄²)),  s != s',
+block of shape i:   W_ii(s, s') = exp(−(D_O(s, s') / σ̄)^(2p) / 2),  s != s',
 D_O(s, s') = mean of D over the samples of s × s', σ̄ = median of D_O over the
-pairs of adjacent segments.  Off-diagonal block of shapes i, j (j among the most
+pairs of adjacent segments, p = 1 the paper's Gaussian (``within_exponent`` p > 1, a
+departure: a sharper kernel that keeps the affinity of segments at the typical distance σ̄ and
+lowers that of farther ones, raising the contrast between adjacent segments of one part and of
+two).  Off-diagonal block of shapes i, j (j among the most
 similar shapes of i, or i among those of j):
     W_ij(s_i, s_j) = λ |o(s_i, s_j)| / max(|s_i|, |s_j|) · mean_o (w(p_i) + w(p_j)) / 2,
 o = the corresponding sample pairs (p_i ∈ s_i, p_j ∈ s_j).
@@ -97,6 +100,7 @@ def block_affinity(
     cross_weight: float = 2.0,
     mirrors: Sequence[list[np.ndarray]] | None = None,
     mirror_weight: float = 0.0,
+    within_exponent: float = 1.0,
 ) -> BlockAffinity:
     """Assemble W for a collection of S shapes.
 
@@ -110,6 +114,7 @@ def block_affinity(
     cross_weight : float, λ.
     mirrors : per shape, its ``mirror_partners`` (None: no mirror links).
     mirror_weight : float >= 0, weight of the mirror links in the diagonal blocks.
+    within_exponent : float > 0, p of the diagonal blocks' kernel (1: Gaussian).
 
     Returns
     -------
@@ -120,6 +125,8 @@ def block_affinity(
         raise InputError("distances, segments and graphs must list the same (non-zero) number of shapes")
     if num_similar < 0 or cross_weight < 0 or mirror_weight < 0:
         raise ConfigError("num_similar, cross_weight and mirror_weight must be >= 0")
+    if not within_exponent > 0:
+        raise ConfigError(f"within_exponent must be > 0, got {within_exponent}")
     if mirrors is not None and len(mirrors) != S:
         raise InputError(f"mirrors must list one entry per shape ({S}), got {len(mirrors)}")
     sizes = []
@@ -162,7 +169,7 @@ def block_affinity(
         sigma = float(np.median(ref))
         if not sigma > 0:
             sigma = float(DO.max()) if DO.max() > 0 else 1.0
-        block = np.exp(-(DO**2) / (2.0 * sigma**2))
+        block = np.exp(-((DO / sigma) ** (2.0 * within_exponent)) / 2.0)
         if mirrors is not None and mirror_weight > 0 and mirrors[s]:
             block += mirror_weight * mirror_block(mirrors[s], seg, m)
         np.fill_diagonal(block, 0.0)

@@ -82,6 +82,7 @@ def cosegment(
     mirror_weight: float = 0.0,
     num_parts_rule: str = "eigengap",
     assignment: str = "kmeans",
+    within_exponent: float = 1.0,
 ) -> CoSegmentation:
     """Algorithm 1: co-segment S shapes from their over-segments and correspondences.
 
@@ -117,6 +118,7 @@ def cosegment(
         median shape all K parts, ``typical_shape_num_parts``).
     assignment : "njw": the clusters of the unit rows by k-means with 10 restarts ("kmeans",
         ``kmeans_parts``) or by Ward's agglomeration ("ward", ``ward_parts``).
+    within_exponent : p of the within-shape kernel exp(−(D_O / σ̄)^(2p) / 2) (``block_affinity``).
 
     Returns
     -------
@@ -133,7 +135,7 @@ def cosegment(
         axes = symmetry_axes(points)
         mirrors = [mirror_partners(p, axes) for p in points]
     block = block_affinity(distances, segments, graphs, correspondences, num_similar, cross_weight,
-                           mirrors=mirrors, mirror_weight=mirror_weight)
+                           mirrors=mirrors, mirror_weight=mirror_weight, within_exponent=within_exponent)
     return cluster_segments(block, segments, num_parts, num_eigenvectors, max_parts, min_parts, seed, clustering,
                             project_shapes, embedding_columns, over_clustering, num_parts_rule, assignment)
 

@@ -110,7 +110,7 @@ def cosegment_options(cfg: Config) -> dict[str, Any]:
     """The keyword arguments of ``cosegment`` that the config sets (all but num_parts)."""
     sc = cfg.segment
     return {"num_similar": sc.num_similar, "cross_weight": sc.cross_weight, "k": cfg.analysis.k,
-            "mirror_weight": sc.mirror_weight} | clustering_options(cfg)
+            "mirror_weight": sc.mirror_weight, "within_exponent": sc.within_exponent} | clustering_options(cfg)
 
 
 def clustering_options(cfg: Config) -> dict[str, Any]:
