@@ -187,8 +187,9 @@ class TTOConfig:
     steps: int = 1500
     """Adam steps on the decoder weights (the paper preset: 200). On COSEG chairs 200 / 600 / 1500
     steps of the test shapes alone gave their CD x1e3 6.7 / 5.3 / 3.4 (before TTO 9.5; README)."""
-    lr: float = 1e-4
-    """Adam learning rate of the decoder weights."""
+    lr: float = 3e-4
+    """Adam learning rate of the decoder weights (the paper preset: 1e-4). COSEG chairs after 1500
+    steps "all", CD x1e3 of the 53 shapes: 3.7 at 1e-4, 2.6 at 3e-4 (README)."""
     schedule: Literal["constant", "cosine"] = "constant"
     """Learning rate over the steps: ``lr`` throughout, or ``lr`` annealed to 0 on a half cosine."""
     shapes: Literal["test", "all"] = "all"
@@ -352,9 +353,10 @@ class SegmentConfig:
     input_smoothness: float = 3.0
     """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
     mesh's concave creases (0: no graph cut)."""
-    within_exponent: float = 1.0
+    within_exponent: float = 2.0
     """p of the within-shape affinity exp(−(D_O / σ̄)^(2p) / 2) between the segments of one shape
-    (1: the paper's Gaussian; larger: a sharper kernel, README)."""
+    (1: the paper's Gaussian, which the paper preset keeps; 2: a sharper kernel that never lowered
+    Stage IV at the true K on the nine collections measured and raised it on four, README)."""
     mirror_weight: float = 0.0
     """Weight of the within-shape links from each segment to its mirror image's segments, across the
     collection's planes of mirror symmetry among x, y, z = 0 of the normalised frame (0: none, the
@@ -586,10 +588,11 @@ def _paper() -> Config:
         regularizer=RegularizerConfig(num_points=2000, num_directions=8, mu_r=1.0, mu_s=1.0, every=1,
                                       normalize="none"),
         fit=FitConfig(steps=800, samples_per_step=8192),
-        tto=TTOConfig(steps=200, shapes="test"),
+        tto=TTOConfig(steps=200, lr=1e-4, shapes="test"),
         reconstruct=ReconstructConfig(resolution=256),
         analysis=AnalysisConfig(num_points=2000, num_fields=20),
         match=MatchConfig(num_steps=5, neighbours=10, projection_iterations=8, refresh_energy=True),
+        segment=SegmentConfig(within_exponent=1.0),
     )
 
 
