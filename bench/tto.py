@@ -6,10 +6,11 @@ The workspace must hold a trained decoder, fitted test codes and its samples; it
 Each variant is ``untuned`` (the trained decoder, ``last.pt``), ``stored`` (the decoder the
 workspace's Stages II-III read: ``tto.pt`` when TTO ran) or ``STEPS:SHAPES[:KEY=VALUE...]`` (TTO
 from the trained decoder with ``tto.steps = STEPS``, ``tto.shapes = SHAPES`` and further ``tto``
-settings, e.g. ``1500:all:schedule=cosine:lr=3e-4``; the workspace's other settings). Every test and training shape is then reconstructed with that decoder and its
-Chamfer-L2 to its input (the ``chamfer-l2`` protocol: 10,000 points, normalised frame) printed
-per split: TTO's aim is the test shapes, and since Stages II-III read every shape through the
-one tuned decoder, the training shapes must not lose theirs.
+settings, e.g. ``1500:all:schedule=cosine:lr=3e-4``; the workspace's other settings). Every
+test and training shape is then reconstructed with that decoder and its Chamfer-L2 to its input
+(the ``chamfer-l2`` protocol: 10,000 points, normalised frame) printed per split: TTO's aim is
+the test shapes, and since Stages II-III read every shape through the one tuned decoder, the
+training shapes must not lose theirs.
 """
 
 from __future__ import annotations
