@@ -353,10 +353,10 @@ class SegmentConfig:
     input_smoothness: float = 3.0
     """"surface" mapping: weight of the graph cut that moves label boundaries onto the input
     mesh's concave creases (0: no graph cut)."""
-    within_exponent: float = 2.0
+    within_exponent: float = 1.0
     """p of the within-shape affinity exp(−(D_O / σ̄)^(2p) / 2) between the segments of one shape
-    (1: the paper's Gaussian, which the paper preset keeps; 2: a sharper kernel that never lowered
-    Stage IV at the true K on the nine collections measured and raised it on four, README)."""
+    (1: the paper's Gaussian; 2: a sharper kernel, a switch: it raised Stage IV on four of nine
+    workspaces and lowered it on the next build's COSEG vases, README)."""
     mirror_weight: float = 0.0
     """Weight of the within-shape links from each segment to its mirror image's segments, across the
     collection's planes of mirror symmetry among x, y, z = 0 of the normalised frame (0: none, the
@@ -592,7 +592,6 @@ def _paper() -> Config:
         reconstruct=ReconstructConfig(resolution=256),
         analysis=AnalysisConfig(num_points=2000, num_fields=20),
         match=MatchConfig(num_steps=5, neighbours=10, projection_iterations=8, refresh_energy=True),
-        segment=SegmentConfig(within_exponent=1.0),
     )
 
 
