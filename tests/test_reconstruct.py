@@ -184,12 +184,14 @@ def test_reconstruct_reports_an_empty_level_set(trained, monkeypatch):
 
     monkeypatch.setattr(rec, "extract_mesh", empty)
     np.save(ws.latent("sphere_a"), np.zeros(cfg.model.latent_size, np.float32))
-    before = ws.reconstruction("sphere_a").read_bytes() if ws.reconstruction("sphere_a").exists() else None
+    read = lambda i: ws.reconstruction(i).read_bytes() if ws.reconstruction(i).exists() else None  # noqa: E731
+    before = read("sphere_b")
     report = reconstruct_stage(ws, cfg, shape_ids=["sphere_a", "sphere_b"], force=True)
     assert report["done"] == [] and set(report["failed"]) == {"sphere_a", "sphere_b"}
     assert "sphere_a.ply: empty level set" in report["failed"]["sphere_a"]
-    after = ws.reconstruction("sphere_a").read_bytes() if ws.reconstruction("sphere_a").exists() else None
-    assert before == after  # nothing half-written
+    # sphere_a's code changed: a mesh of the old code is not left to be read as current
+    assert not ws.reconstruction("sphere_a").exists() and not ws.reconstruction_meta("sphere_a").exists()
+    assert read("sphere_b") == before  # same inputs, forced: nothing half-written, nothing removed
 
 
 def test_cli_fit_and_reconstruct(trained, capsys):

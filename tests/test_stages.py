@@ -192,9 +192,10 @@ def test_analyze_skips_empty_and_disconnected_reconstructions(ws, tmp_path):
     assert str(cws.reconstruction(ids[1])) in report["failed"][ids[1]] and "empty" in report["failed"][ids[1]]
     assert "2 connected components" in report["failed"][ids[2]]
     assert all("\n" not in m for m in report["failed"].values())
-    # failed shapes keep their previous outputs untouched
+    # their analyses were made from the earlier reconstructions: removed, not left to be read as current
     for i in ids[1:]:
-        assert cws.analysis(i).read_bytes() == before[i]
+        assert not cws.analysis(i).exists()
+    assert cws.analysis(ids[0]).read_bytes() != before[ids[0]]
     # allowing two components analyses it
     cfg2 = apply_overrides(_cfg(), ["analysis.max_components=2"])
     assert analyze_stage(cws, cfg2, shape_ids=[ids[2]], force=True)["done"] == [ids[2]]
@@ -269,6 +270,17 @@ def test_segment_outputs_and_export(ws, tmp_path):
         np.testing.assert_array_equal(np.array(lines, int), np.load(ws.segmentation_input_labels(rec["id"])))
     # up to date: a second call skips
     assert segment_stage(ws, _cfg()).worked is False
+
+
+def test_segment_removes_the_outputs_of_a_shape_no_longer_analysed(ws, tmp_path):
+    cws = _copy(ws, tmp_path)
+    ids = [r["id"] for r in cws.read_shapes()]
+    cws.analysis(ids[0]).unlink()  # e.g. its new reconstruction could not be analysed
+    report = segment_stage(cws, _cfg())
+    assert report["done"] == ids[1:] and json.loads(cws.segmentation_summary.read_text())["ids"] == ids[1:]
+    gone = (cws.segmentation_labels, cws.segmentation_overseg, cws.segmentation_input_labels, cws.segmentation_ply)
+    assert not any(path(ids[0]).exists() for path in gone)
+    assert all(path(i).exists() for path in gone for i in ids[1:])
 
 
 def test_segment_too_many_parts_writes_nothing(ws, capsys):

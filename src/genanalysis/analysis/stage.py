@@ -133,7 +133,8 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
 
     An existing output is kept when it loads and was made from the same code, reconstruction,
     decoder and settings (its stored :func:`analysis_record`), unless ``force``. A shape that fails (no code, empty
-    reconstruction, several components, degenerate operator) is reported and skipped.
+    reconstruction, several components, degenerate operator) is reported and skipped; an output it
+had from other inputs is removed, so that later stages do not read it as current.
 
     Returns
     -------
@@ -164,6 +165,8 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
             message = f"{ws.analysis(shape_id)}: {err.problem}" if err.path is None else str(err)
             report.failed[shape_id] = message
             tqdm.write(f"genanalysis: skipped {shape_id}: {message}")
+            if provenance.stored_in_npz(ws.analysis(shape_id)) != records[shape_id]:
+                ws.analysis(shape_id).unlink(missing_ok=True)  # made from other inputs: not to be read as current
             continue
         atomic_save_npz(ws.analysis(shape_id), **arrays, provenance=provenance.as_array(records[shape_id]))
         report.done.append(shape_id)

@@ -147,7 +147,7 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
     id of shapes.json with a file in WS/latents. The JSON holds the shape's ``center`` and
     ``scale`` from shapes.json (to map back to input coordinates), ``resolution`` and
     ``frame: "normalised"``. Existing outputs are skipped unless ``force``. A shape that fails
-    (no code, empty level set) is reported and skipped.
+    (no code, empty level set) is reported and skipped; a mesh it had from other inputs is removed.
 
     Returns
     -------
@@ -173,6 +173,9 @@ def reconstruct_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[s
             path = ws.reconstruction(shape_id)
             report.failed[shape_id] = f"{path}: {err.problem}" if err.path is None else str(err)
             tqdm.write(f"genanalysis: skipped {shape_id}: {report.failed[shape_id]}")
+            if _stored_record(ws, shape_id) != made_from:  # made from other inputs: not to be read as current
+                path.unlink(missing_ok=True)
+                ws.reconstruction_meta(shape_id).unlink(missing_ok=True)
             continue
         rec = records[shape_id]
         write_ply(ws.reconstruction(shape_id), *mesh)

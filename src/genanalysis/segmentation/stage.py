@@ -207,6 +207,10 @@ def segment_stage(ws: Workspace | str | Path, cfg: Config, num_parts: int | None
         except GenAnalysisError as err:
             failed[shape_id] = str(err)
             tqdm.write(f"genanalysis: labels of {shape_id} not mapped to its input: {err}")
+    for shape_id in set(records) - set(ids):  # segmented before, not analysed now: nothing of theirs is current
+        for path in (ws.segmentation_labels(shape_id), ws.segmentation_overseg(shape_id),
+                     ws.segmentation_input_labels(shape_id), ws.segmentation_ply(shape_id)):
+            path.unlink(missing_ok=True)
     summary = {"num_parts": int(result.num_parts), "ids": ids, "label_counts": per_shape,
                "matches_used": len(correspondences), "matches": match_names, "settings": settings, "failed": failed,
                "k_scores": result.k_scores.tolist(), "inputs": inputs}
