@@ -187,9 +187,10 @@ class TTOConfig:
     steps: int = 1500
     """Adam steps on the decoder weights (the paper preset: 200). On COSEG chairs 200 / 600 / 1500
     steps of the test shapes alone gave their CD x1e3 6.7 / 5.3 / 3.4 (before TTO 9.5; README)."""
-    lr: float = 3e-4
-    """Adam learning rate of the decoder weights (the paper preset: 1e-4). COSEG chairs after 1500
-    steps "all", CD x1e3 of the 53 shapes: 3.7 at 1e-4, 2.6 at 3e-4 (README)."""
+    lr: float = 2e-4
+    """Adam learning rate of the decoder weights (the paper preset: 1e-4). After 1500 steps "all",
+    CD x1e3 of all shapes at 1e-4 / 2e-4 / 3e-4: COSEG chairs 3.66 / 2.92 / 2.63, aliens
+    4.53 / 4.36 / 5.55, vases 1.02 / 0.99 / 1.75 (3e-4 breaks up a few test shapes; README)."""
     schedule: Literal["constant", "cosine"] = "constant"
     """Learning rate over the steps: ``lr`` throughout, or ``lr`` annealed to 0 on a half cosine."""
     shapes: Literal["test", "all"] = "all"
