@@ -93,10 +93,12 @@ def run_collection(data: Path, out: Path, name: str, args: argparse.Namespace,
             except GenAnalysisError as err:  # report and go on: one protocol failing must not hide the others
                 print(f"{name}/{variant}: {protocol} failed: {err}")
         records = ws.read_shapes()
+        missing = [str(r["id"]) for r in records if not ws.analysis(str(r["id"])).exists()]
         results[variant] = {"metrics": read_json(ws.metrics_json) if ws.metrics_json.exists() else {},
                             "train": sum(r.get("split") != "test" for r in records),
                             "test": sum(r.get("split") == "test" for r in records),
-                            "seconds": time.perf_counter() - t0}
+                            "seconds": time.perf_counter() - t0,
+                            "note": f"not analysed: {', '.join(missing)}" if missing else ""}
     return results
 
 
