@@ -134,7 +134,7 @@ def analyze_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] 
     An existing output is kept when it loads and was made from the same code, reconstruction,
     decoder and settings (its stored :func:`analysis_record`), unless ``force``. A shape that fails (no code, empty
     reconstruction, several components, degenerate operator) is reported and skipped; an output it
-had from other inputs is removed, so that later stages do not read it as current.
+    had from other inputs is removed, so that later stages do not read it as current.
 
     Returns
     -------
