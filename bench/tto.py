@@ -30,7 +30,7 @@ from genanalysis.evaluation.table import format_table
 from genanalysis.model.checkpoint import load_stage_model, load_trained
 from genanalysis.model.data import load_samples, select_shapes
 from genanalysis.model.reconstruct import extract_mesh, read_latent
-from genanalysis.model.tto import test_time_optimize
+from genanalysis.model.tto import test_time_optimize, training_term
 from genanalysis.workspace import Workspace
 
 
@@ -58,14 +58,13 @@ def main() -> None:
     cfg = load_config(ws.root / "config.json")
     records = ws.records_by_id()
     trained = load_trained(ws, cfg)
-    splits = {"test": [str(r["id"]) for r in select_shapes(ws, split="test")][:args.limit],
-              "train": list(trained.train_ids)[:args.limit]}
+    test_ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
+    splits = {"test": test_ids[:args.limit], "train": list(trained.train_ids)[:args.limit]}
     codes = {split: {i: read_latent(ws, i) for i in ids} for split, ids in splits.items()}
     truth = {i: ground_truth_points(ws, records[i])[0] for ids in splits.values() for i in ids}
-    test_ids = [str(r["id"]) for r in select_shapes(ws, split="test")]
     test_codes = torch.as_tensor(np.stack([read_latent(ws, i) for i in test_ids]))
     test_samples = [load_samples(ws.samples(i)) for i in test_ids]
-    train_term = (trained.latents, [load_samples(ws.samples(i)) for i in trained.train_ids])
+    train_term = training_term(ws, trained)
     rows = []
     for variant in [v for v in args.variants.split(",") if v]:
         t0 = time.perf_counter()

@@ -121,6 +121,12 @@ def test_time_optimize(decoder: torch.nn.Module, codes: torch.Tensor, samples: l
     return TTOResult(c1, c2, log)
 
 
+def training_term(ws: Workspace, model) -> tuple[torch.Tensor, list]:
+    """``test_time_optimize``'s ``kept`` for ``tto.shapes = "all"``: the trained model's codes
+    (S, q) on the CPU and the samples of its S training shapes."""
+    return model.latents.cpu(), [load_samples(ws.samples(i)) for i in model.train_ids]
+
+
 def _read_code(ws: Workspace, shape_id: str, q: int) -> np.ndarray:
     path = ws.require(ws.latent(shape_id), "fitted code", "genanalysis fit")
     code = load_arrays(path, "code")
@@ -178,10 +184,7 @@ def tto_stage(ws: Workspace | str | Path, cfg: Config, shape_ids: list[str] | No
         if len(s.surface) == 0:
             raise WorkspaceError("samples hold no surface_points, which TTO needs", ws.samples(i))
     gen = torch.Generator().manual_seed(cfg.tto.seed)
-    kept = None
-    if cfg.tto.shapes == "all":
-        train_samples = [load_samples(ws.samples(i)) for i in model.train_ids]
-        kept = (model.latents.cpu(), train_samples)
+    kept = training_term(ws, model) if cfg.tto.shapes == "all" else None
     result = test_time_optimize(model.decoder, codes, samples, model.latents, cfg, gen, kept=kept)
 
     state = load_checkpoint(ws.last_checkpoint, cfg)
