@@ -239,7 +239,10 @@ def test_match_pair_without_overlap_is_skipped(ws, tmp_path):
     ids = [r["id"] for r in cws.read_shapes()]
     # a code far outside the trained ones: its level set is elsewhere or empty
     np.save(cws.latent(ids[2]), np.full(_cfg().model.latent_size, 50.0, dtype=np.float32))
-    cws.match(ids[0], ids[2]).unlink(missing_ok=True)
+    # a file for the pair made from other inputs (here another pair's): it must not outlive the failed redo
+    other = sorted(cws.matches_dir.glob("*.npz"))[0]
+    if other != cws.match(ids[0], ids[2]):
+        shutil.copyfile(other, cws.match(ids[0], ids[2]))
     cws.match(ids[0], ids[1]).unlink(missing_ok=True)
     report = match_stage(cws, _cfg(), pairs=[(ids[0], ids[2]), (ids[0], ids[1])])
     assert report["done"] == [f"{ids[0]}:{ids[1]}"]

@@ -274,7 +274,9 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
                 shard: tuple[int, int] = (0, 1), force: bool = False, purpose: str = "match") -> StageReport:
     """Write WS/matches/<src>__<tgt>.npz for ``pairs`` (default: latent-space neighbours of analysed shapes).
 
-    A pair is redone when its file is missing or older than either shape's analysis, or with ``force``.
+    A pair is redone when its file is missing or made from other inputs or settings (its stored
+    :func:`match_record`), or with ``force``; a pair that fails is reported and skipped, and a file
+    it had from other inputs is removed, so that later stages do not read it as current.
     ``purpose`` is stored in the file: Stage IV links only ``"match"`` pairs, so the pairs a
     transfer command or protocol adds (``"transfer"``) do not change the segmentation; a
     Stage III run adopts an up-to-date ``"transfer"`` file of one of its pairs.
@@ -328,6 +330,8 @@ def match_stage(ws: Workspace | str | Path, cfg: Config, pairs: list[tuple[str, 
             message = f"{path}: {err.problem}" if err.path is None else str(err)
             report.failed[name] = message
             tqdm.write(f"genanalysis: skipped pair {name}: {message}")
+            if match_stale(ws, cfg, a, b):
+                path.unlink(missing_ok=True)  # made from other inputs: not to be read as current
             continue
         atomic_save_npz(path, **arrays, provenance=provenance.as_array(match_record(ws, cfg, a, b)))
         residuals.append(float(arrays["max_residual"]))
