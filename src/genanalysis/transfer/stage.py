@@ -128,11 +128,9 @@ def ensure_matches(ws: Workspace, cfg: Config, pairs: list[tuple[str, str]]) -> 
     for pair in missing:
         purpose = match_purpose(ws.match(*pair)) if ws.match(*pair).exists() else "transfer"
         by_purpose.setdefault(purpose, []).append(pair)
-    reports = {purpose: match_stage(ws, cfg, pairs=todo, purpose=purpose) for purpose, todo in by_purpose.items()}
     for purpose, todo in by_purpose.items():
-        for a, b in todo:
-            if match_stale(ws, cfg, a, b):
-                failed[(a, b)] = reports[purpose].failed.get(f"{a}:{b}", f"{ws.match(a, b)}: match {a} -> {b} failed")
+        report = match_stage(ws, cfg, pairs=todo, purpose=purpose)
+        failed |= {(a, b): report.failed[f"{a}:{b}"] for a, b in todo if f"{a}:{b}" in report.failed}
     return failed
 
 
