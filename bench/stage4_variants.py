@@ -11,6 +11,10 @@ brackets) and the within-shape contrast of the affinity (``affinity_contrast``) 
   the over-segments from it (how much Stage IV moves under a perturbation of D alone);
 - ``fields=8`` / ``fields=4``: D from the 8 / 4 stiffest fields only;
 - ``uniform``: every field weighted 1 instead of lambda_1 / lambda_l;
+- ``neighbours=20``: each sample's affine fit on its 20 nearest samples instead of the stored
+  neighbourhood (k of Stage II);
+- ``penalty=1e-2``: the fit's penalty on the symmetric traceless part 10x the default;
+- ``max``: D symmetrised by max(D, D^T) instead of the mean;
 - ``gmm`` / ``ward``: the stored D, the embedding clustered by a full-covariance Gaussian mixture /
   Ward agglomeration instead of k-means (true K only);
 - ``ideal, other=c``: the clustering on oracle matches with the within-shape affinity replaced by
@@ -26,6 +30,7 @@ import argparse
 import warnings
 
 import numpy as np
+from scipy.spatial import cKDTree
 from sklearn.cluster import AgglomerativeClustering
 from sklearn.mixture import GaussianMixture
 
@@ -37,7 +42,7 @@ from genanalysis.segmentation.spectral import normalize_rows
 from genanalysis.segmentation.stage import cosegment_options
 from genanalysis.workspace import Workspace
 
-DISTANCES = ("stored", "recomputed", "fields=8", "fields=4", "uniform")
+DISTANCES = ("stored", "recomputed", "fields=8", "fields=4", "uniform", "neighbours=20", "penalty=1e-2", "max")
 CLUSTERERS = ("gmm", "ward")
 IDEAL_OTHER = (0.0, 0.1, 0.3, 0.6)
 
@@ -52,8 +57,12 @@ def _distances(col: _Collection, variant: str) -> list[np.ndarray]:
             U, lam = U[:fields], lam[:fields]
         if variant == "uniform":
             lam = np.ones_like(lam)
-        out.append(affine_fit_distance(a["points"], U, lam, a["neighbors"],
-                                       sym_penalty=col.cfg.analysis.fit_penalty).astype(np.float64))
+        neighbours = a["neighbors"]
+        if variant == "neighbours=20":
+            neighbours = cKDTree(a["points"]).query(a["points"], 20)[1].astype(np.int64)
+        penalty = 1e-2 if variant == "penalty=1e-2" else col.cfg.analysis.fit_penalty
+        out.append(affine_fit_distance(a["points"], U, lam, neighbours, sym_penalty=penalty,
+                                       symmetrize="max" if variant == "max" else "mean").astype(np.float64))
     return out
 
 
@@ -117,9 +126,9 @@ def main() -> None:
     cols = ("variant", "oracle K", "oracle auto", "ours K", "ours auto", "contrast")
     for path in args.workspaces:
         print(f"\n{path} (vote mIoU x 100, K in brackets)")
-        print("  ".join(f"{c:>12s}" for c in cols))
+        print("  ".join(f"{c:>14s}" for c in cols))
         for row in rows_of(path):
-            print("  ".join(f"{row.get(c, '-'):>12s}" for c in cols), flush=True)
+            print("  ".join(f"{row.get(c, '-'):>14s}" for c in cols), flush=True)
 
 
 if __name__ == "__main__":
