@@ -17,6 +17,10 @@ for each rung's matches; and the normalised cut (the objective the spectral clus
 of the true parts and of Stage IV's clusters at the true K: where the truth's is the larger, no
 better clustering of this affinity finds the truth, and the affinity is what must change; the part
 of the truth's cut carried by the links between shapes says which block is at fault.
+
+A last line says how well the within-shape cues themselves see the true parts (``edge_contrast``):
+Stage II's D and the No-TanAnal angle distance on the samples' kNN edges, across a true part
+boundary over inside a part; near 1, no affinity built from the cue separates the parts.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import time
 
 import _realbench as rb
 
-from genanalysis.evaluation.ladder import ladder, ladder_affinity
+from genanalysis.evaluation.ladder import ladder, ladder_affinity, ladder_cues
 from genanalysis.config import apply_overrides
 from genanalysis.workspace import Workspace
 
@@ -50,6 +54,9 @@ def main() -> None:
                      "cross, same part": f"{r['cross_same']:.3f}", "Ncut truth": f"{r['ncut_truth']:.3f}",
                      "of it between shapes": f"{r['ncut_truth_cross']:.3f}",
                      "Ncut Stage IV": f"{r['ncut_found']:.3f}"} for r in ladder_affinity(ws, cfg)])
+    cues = ladder_cues(ws, cfg)
+    print(f"\nWithin-shape cues at the samples' kNN edges (median over shapes of median across a true part"
+          f" boundary / inside a part): D {cues['D']:.2f}, No-TanAnal angle {cues['angle']:.2f}")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from genanalysis.evaluation.coseg import coseg_vote
 from genanalysis.evaluation.ladder import (
     RUNGS,
     affinity_contrast,
+    edge_contrast,
     frame_nn_correspondence,
     ideal_within,
     kmeans_baseline,
@@ -128,6 +129,14 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
     assert [r["matches"] for r in table] == ["oracle", "frame-nn", "ours"]
     assert all(0.0 <= r[key] <= true_k for r in table for key in ("ncut_truth", "ncut_found"))
     assert all(0.0 <= r["ncut_truth_cross"] <= r["ncut_truth"] + 1e-12 for r in table)
+    # the cue line: the median over shapes of each shape's edge contrast
+    from genanalysis.evaluation.ladder import ladder_cues
+
+    graphs, _, _ = col.affinity_inputs()
+    cues = ladder_cues(root, cfg)
+    expected = np.nanmedian([edge_contrast(shape_distance(a, True), g, t)
+                             for a, g, t in zip(col.analyses, graphs, col.truth)])
+    assert cues["D"] == pytest.approx(expected) and cues["angle"] > 0
 
 
 def test_ideal_within_by_hand():
@@ -153,6 +162,20 @@ def test_ideal_within_by_hand():
     assert ideal_within(block, parts).W[0, 2] == 0.0  # other = 0: no link between parts
     with pytest.raises(InputError, match="4 segment parts"):
         ideal_within(block, parts[:4])
+
+
+def test_edge_contrast_by_hand():
+    # a chain of four samples 0-1-2-3, parts [0, 0, 1, 1]: edges (0, 1) and (2, 3) inside, (1, 2) across
+    graph = scipy.sparse.coo_matrix((np.ones(6), ([0, 1, 1, 2, 2, 3], [1, 0, 2, 1, 3, 2])), shape=(4, 4))
+    D = np.zeros((4, 4))
+    for i, j, d in [(0, 1, 1.0), (1, 2, 4.0), (2, 3, 3.0), (0, 3, 100.0)]:  # (0, 3) is not an edge
+        D[i, j] = D[j, i] = d
+    assert edge_contrast(D, graph, np.array([0, 0, 1, 1])) == pytest.approx(4.0 / 2.0)
+    assert np.isnan(edge_contrast(D, graph, np.zeros(4, int)))        # no boundary: undefined
+    assert np.isnan(edge_contrast(D, graph, np.arange(4)))            # no edge inside a part
+    assert np.isnan(edge_contrast(np.zeros((4, 4)), graph, np.array([0, 0, 1, 1])))
+    with pytest.raises(InputError):
+        edge_contrast(D, graph, np.zeros(3, int))
 
 
 def test_affinity_contrast_by_hand():

@@ -21,7 +21,9 @@ input element with the majority-vote mapping (``coseg_vote``). From the top:
 Monotone rungs (samples >= over-segments >= ideal affinity >= oracle >= ours) say where quality is lost.
 :func:`affinity_contrast` says why the clustering loses what it does: how much more a
 segment is linked to an adjacent segment of its own part than to one of another part,
-and how much of the cross-shape affinity joins segments of the same part.
+and how much of the cross-shape affinity joins segments of the same part;
+:func:`edge_contrast`, the same question one step earlier, of the within-shape distance itself
+at the samples' own edges.
 """
 
 from __future__ import annotations
@@ -177,6 +179,33 @@ def affinity_contrast(W, offsets: np.ndarray, segment_parts: np.ndarray,
     return {"within_same": within_same, "within_other": within_other,
             "contrast": within_same / within_other if other.size and within_other > 0 else float("nan"),
             "cross_same": joined / total if total > 0 else float("nan")}
+
+
+def edge_contrast(distance: np.ndarray, graph, labels: np.ndarray) -> float:
+    """How much larger a distance is across a true part boundary than inside a part, sample by sample.
+
+    Parameters
+    ----------
+    distance : (n, n) a within-shape distance (Stage II's D, or the No-TanAnal angle distance).
+    graph : (n, n) sparse sample adjacency (``knn_graph``).
+    labels : (n,) int true part of each sample.
+
+    Returns
+    -------
+    Median of ``distance`` over the graph's edges that join two parts, over its median over the
+    edges inside one part; NaN when the shape has no edge of either kind (or the latter median is 0).
+    The segment-level ``contrast`` of :func:`affinity_contrast` cannot exceed what this allows.
+    """
+    G = scipy.sparse.coo_matrix(graph)
+    labels = np.asarray(labels, np.int64)
+    if G.shape != (labels.size, labels.size) or np.shape(distance) != G.shape:
+        raise InputError(f"distance {np.shape(distance)}, graph {G.shape} and {labels.size} labels disagree")
+    d = np.asarray(distance, np.float64)[G.row, G.col]
+    across = labels[G.row] != labels[G.col]
+    if not across.any() or across.all():
+        return float("nan")
+    inside = float(np.median(d[~across]))
+    return float(np.median(d[across])) / inside if inside > 0 else float("nan")
 
 
 def normalized_cut(W, labels: np.ndarray, counted=None) -> float:
@@ -398,6 +427,21 @@ def ladder_affinity(ws: Workspace | str | Path, cfg: Config | None = None) -> li
                        "ncut_truth_cross": normalized_cut(res.affinity, parts, counted=between),
                        "ncut_found": normalized_cut(res.affinity, np.concatenate(res.segment_labels))})
     return rows
+
+
+def ladder_cues(ws: Workspace | str | Path, cfg: Config | None = None) -> dict[str, float]:
+    """:func:`edge_contrast` of Stage II's distance D and of the No-TanAnal angle distance, median
+    over the shapes of a finished workspace whose inputs carry ground-truth labels."""
+    ws = Workspace(ws)
+    cfg = cfg or ws.read_config()
+    col = _Collection(ws, cfg)
+    graphs, _, _ = col.affinity_inputs()
+    out = {}
+    for name, cue in (("D", True), ("angle", False)):
+        values = [edge_contrast(shape_distance(a, cue), g, t) for a, g, t in zip(col.analyses, graphs, col.truth)]
+        values = [v for v in values if np.isfinite(v)]
+        out[name] = float(np.median(values)) if values else float("nan")
+    return out
 
 
 def _stage3(ws: Workspace, a: str, b: str, match: MatchConfig | None = None) -> Correspondence:
