@@ -194,7 +194,6 @@ def edge_contrast(distance: np.ndarray, graph, labels: np.ndarray) -> float:
     -------
     Median of ``distance`` over the graph's edges that join two parts, over its median over the
     edges inside one part; NaN when the shape has no edge of either kind (or the latter median is 0).
-    The segment-level ``contrast`` of :func:`affinity_contrast` cannot exceed what this allows.
     """
     G = scipy.sparse.coo_matrix(graph)
     labels = np.asarray(labels, np.int64)
