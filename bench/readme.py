@@ -34,7 +34,7 @@ import _realbench as rb
 from genanalysis.evaluation.ladder import ladder
 from genanalysis.workspace import Workspace
 
-COMMAND = ["genanalysis", "run", "--preset", "cpu", "--quiet"]
+COMMAND = [sys.executable, "-m", "genanalysis", "run", "--preset", "cpu", "--quiet"]  # this interpreter's install
 #: Ladder rungs shown, and their column names.
 RUNGS = {"samples": "samples", "over-segments": "over-seg", "oracle": "oracle", "frame-nn": "on frame-nn",
          "ours": "on ours", "trivial k-means": "trivial"}

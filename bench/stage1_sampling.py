@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -90,7 +91,7 @@ def main() -> None:
         t0 = time.perf_counter()
         if not (ws / "metrics.json").exists():  # a finished setting is reused
             for command in (["prepare", str(data)], ["train"], ["reconstruct"], ["evaluate", "--protocol", "chamfer-l2"]):
-                subprocess.run(["genanalysis", *command, *common], check=True, env=os.environ)
+                subprocess.run([sys.executable, "-m", "genanalysis", *command, *common], check=True, env=os.environ)
         acc, comp, lost = halves(Workspace(ws))
         rows.append({"setting": name, "CD x1e3": 1e3 * (acc + comp), "accuracy": 1e3 * acc,
                      "completeness": 1e3 * comp, "lost > 0.1": lost, "minutes": (time.perf_counter() - t0) / 60})
