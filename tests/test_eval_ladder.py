@@ -18,6 +18,7 @@ from genanalysis.evaluation.ladder import (
     ideal_within,
     kmeans_baseline,
     ladder,
+    ladder_cues,
     normalized_cut,
     oracle_correspondence,
     sample_truth,
@@ -130,8 +131,6 @@ def test_ladder_on_a_finished_tiny_workspace(tmp_path):
     assert all(0.0 <= r[key] <= true_k for r in table for key in ("ncut_truth", "ncut_found"))
     assert all(0.0 <= r["ncut_truth_cross"] <= r["ncut_truth"] + 1e-12 for r in table)
     # the cue line: the median over shapes of each shape's edge contrast
-    from genanalysis.evaluation.ladder import ladder_cues
-
     graphs, _, _ = col.affinity_inputs()
     cues = ladder_cues(root, cfg)
     expected = np.nanmedian([edge_contrast(shape_distance(a, True), g, t)
